@@ -1,0 +1,44 @@
+"""Pieces shared by the `armctl` command modules: errors, common options, output helpers."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line, no traceback."""
+
+    def __init__(self, message: str, exit_code: int = 2) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+def add_arm_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--arm",
+        default="paper4dof",
+        metavar="NAME_OR_PATH",
+        help="shipped arm name (see `armctl arms`) or path to an arm TOML file (default: paper4dof)",
+    )
+
+
+def add_json_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print machine-readable JSON instead of a table")
+
+
+def print_json(obj: Any) -> None:
+    json.dump(obj, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def load_arm_or_fail(name_or_path: str):
+    """Load an arm, turning a config error into a one-line CLI error."""
+    from ik_net.arm import ArmConfigError, load_arm
+
+    try:
+        return load_arm(name_or_path)
+    except ArmConfigError as exc:
+        raise CliError(str(exc)) from exc

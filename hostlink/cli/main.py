@@ -1,0 +1,73 @@
+"""`armctl`: the one command for everything a user runs.
+
+Each command group lives in its own module (``hostlink.cli.cmd_*``) exposing
+``register(subparsers)``; handlers take the parsed ``argparse.Namespace`` and return an exit
+code. Command modules import heavy libraries (torch, matplotlib, pymunk) inside handlers only,
+so ``armctl --help`` stays fast and torch stays optional.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+import traceback
+
+from hostlink.cli.common import CliError
+
+COMMAND_MODULES = (
+    "hostlink.cli.cmd_kinematics",  # arms, fk, ik, urdf
+    "hostlink.cli.cmd_train",  # train, eval, plot
+    "hostlink.cli.cmd_export",  # export
+    "hostlink.cli.cmd_host",  # ping, info, arm, move, ... (talks to a device or the simulator)
+    "hostlink.cli.cmd_sim",  # sim (serve the simulated firmware to other processes)
+    "hostlink.cli.cmd_dryrun",  # dryrun (hardware-in-the-loop mission)
+    "hostlink.cli.cmd_selftest",  # selftest (fuzzing and fault injection)
+    "hostlink.cli.cmd_bench",  # bench (performance suite)
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="armctl",
+        description=(
+            "Simulate and drive a 4-DOF servo arm whose inverse kinematics runs as a "
+            "fixed-point neural network on a (simulated) microcontroller."
+        ),
+    )
+    parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        if importlib.util.find_spec(name) is not None:
+            importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("armctl: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except CliError as exc:
+        print(f"armctl {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except Exception as exc:  # never a traceback for a user, unless asked
+        if args.debug:
+            traceback.print_exc()
+        else:
+            kind = type(exc).__name__
+            print(f"armctl {args.command}: error: {kind}: {exc} (rerun with --debug for details)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""The IK network as data: an MLP with its normalisation and a joint-limit-bounded head.
+
+Forward pass (float64 numpy, no torch needed)::
+
+    u   = 2 (p - in_min) / (in_max - in_min) - 1          # MATLAB mapminmax to [-1, 1]
+    h_k = act(W_k h_(k-1) + b_k)                          # hidden layers
+    z   = W_out h + b_out                                 # linear output layer
+    q   = lower + (upper - lower) (tanh(z) + 1) / 2       # bounded head: always inside limits
+
+File format (safe to load, no pickle): ``NAME.json`` (metadata, architecture, normalisation,
+arm name and hash, training report) beside ``NAME.npz`` (weights ``W0, b0, W1, b1, ...``;
+``W_k`` has shape (out, in)).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+ACTIVATIONS = {
+    "tanh": np.tanh,
+    "relu": lambda x: np.maximum(x, 0.0),
+}
+MODELS_PACKAGE = "ik_net.models"
+DEFAULT_MODEL = "default"
+FORMAT_VERSION = 1
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, malformed or made for another arm."""
+
+
+@dataclass
+class IKModel:
+    arm_name: str
+    arm_hash: str
+    activation: str
+    weights: list[np.ndarray]  # W_k, shape (out, in), float64
+    biases: list[np.ndarray]  # b_k, shape (out,)
+    in_min_m: np.ndarray  # (3,)
+    in_max_m: np.ndarray  # (3,)
+    lower_rad: np.ndarray  # (dof,) head bounds = the arm's joint limits
+    upper_rad: np.ndarray
+    metadata: dict = field(default_factory=dict)  # training method, loss, seed, report ...
+
+    @property
+    def hidden_sizes(self) -> list[int]:
+        return [w.shape[0] for w in self.weights[:-1]]
+
+    @property
+    def n_params(self) -> int:
+        return int(sum(w.size + b.size for w, b in zip(self.weights, self.biases, strict=True)))
+
+    @property
+    def hash(self) -> str:
+        h = hashlib.sha256()
+        h.update(f"{self.arm_hash}:{self.activation}".encode())
+        for arr in (*self.weights, *self.biases, self.in_min_m, self.in_max_m):
+            h.update(np.ascontiguousarray(arr, dtype="<f8").tobytes())
+        return h.hexdigest()[:16]
+
+    def normalise(self, p_m: np.ndarray) -> np.ndarray:
+        return 2.0 * (p_m - self.in_min_m) / (self.in_max_m - self.in_min_m) - 1.0
+
+    def head_pre(self, p_m: np.ndarray) -> np.ndarray:
+        """The output layer's pre-activation z, (N, 3) -> (N, dof)."""
+        act = ACTIVATIONS[self.activation]
+        h = self.normalise(np.asarray(p_m, dtype=float))
+        for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
+            h = act(h @ w.T + b)
+        return h @ self.weights[-1].T + self.biases[-1]
+
+    def predict(self, p_m: np.ndarray) -> np.ndarray:
+        """Joint angles in radians for tip targets in metres, (N, 3) -> (N, dof)."""
+        z = self.head_pre(p_m)
+        return self.lower_rad + (self.upper_rad - self.lower_rad) * 0.5 * (np.tanh(z) + 1.0)
+
+    def save(self, path: str | Path) -> Path:
+        """Write PATH.json and PATH.npz; returns the .json path."""
+        base = Path(path).with_suffix("")
+        base.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {}
+        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            arrays[f"W{k}"], arrays[f"b{k}"] = w, b
+        np.savez(base.with_suffix(".npz"), **arrays)
+        meta = {
+            "format_version": FORMAT_VERSION,
+            "arm_name": self.arm_name,
+            "arm_hash": self.arm_hash,
+            "model_hash": self.hash,
+            "activation": self.activation,
+            "layer_sizes": [self.weights[0].shape[1]] + [w.shape[0] for w in self.weights],
+            "in_min_m": self.in_min_m.tolist(),
+            "in_max_m": self.in_max_m.tolist(),
+            "lower_rad": self.lower_rad.tolist(),
+            "upper_rad": self.upper_rad.tolist(),
+            "metadata": self.metadata,
+        }
+        json_path = base.with_suffix(".json")
+        json_path.write_text(json.dumps(meta, indent=2) + "\n")
+        return json_path
+
+
+def resolve_model_path(path: str | Path | None) -> Path:
+    """A model path, or the shipped default when None."""
+    if path is None:
+        return Path(str(resources.files(MODELS_PACKAGE) / f"{DEFAULT_MODEL}.json"))
+    return Path(path).with_suffix(".json")
+
+
+def load_model(path: str | Path | None = None) -> IKModel:
+    json_path = resolve_model_path(path)
+    npz_path = json_path.with_suffix(".npz")
+    try:
+        meta = json.loads(json_path.read_text())
+        with np.load(npz_path, allow_pickle=False) as npz:
+            arrays = {k: np.asarray(npz[k], dtype=float) for k in npz.files}
+    except FileNotFoundError as exc:
+        raise ModelFileError(f"{exc.filename}: model file not found") from exc
+    except (OSError, ValueError) as exc:
+        raise ModelFileError(f"{json_path}: not a readable model file: {exc}") from exc
+    try:
+        n_layers = len(meta["layer_sizes"]) - 1
+        model = IKModel(
+            arm_name=meta["arm_name"],
+            arm_hash=meta["arm_hash"],
+            activation=meta["activation"],
+            weights=[arrays[f"W{k}"] for k in range(n_layers)],
+            biases=[arrays[f"b{k}"] for k in range(n_layers)],
+            in_min_m=np.array(meta["in_min_m"], dtype=float),
+            in_max_m=np.array(meta["in_max_m"], dtype=float),
+            lower_rad=np.array(meta["lower_rad"], dtype=float),
+            upper_rad=np.array(meta["upper_rad"], dtype=float),
+            metadata=meta.get("metadata", {}),
+        )
+    except KeyError as exc:
+        raise ModelFileError(f"{json_path}: missing key {exc.args[0]!r}") from exc
+    if model.activation not in ACTIVATIONS:
+        raise ModelFileError(f"{json_path}: activation {model.activation!r} not one of {sorted(ACTIVATIONS)}")
+    return model
+
+
+def check_model_arm(model: IKModel, arm_name: str, arm_hash: str) -> None:
+    """Refuse a model trained for another arm (name and geometry hash must both match)."""
+    if (model.arm_name, model.arm_hash) != (arm_name, arm_hash):
+        raise ModelFileError(
+            f"model was trained for arm {model.arm_name!r} (hash {model.arm_hash}), "
+            f"not {arm_name!r} (hash {arm_hash}); train or pick a model for this arm"
+        )
