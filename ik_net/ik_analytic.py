@@ -1,0 +1,201 @@
+"""Analytic geometric IK for a yaw + 3-pitch arm (the paper's structure), batched in numpy.
+
+Geometry (standard DH, all angles below are DH angles theta = joint value + theta offset):
+joint 1 turns the arm's vertical plane (alpha1 = +-90 deg, base height d1, radial offset a1);
+joints 2..4 are parallel pitch joints with links L2, L3, L4 in that plane. For a tool pitch
+gamma = theta2 + theta3 + theta4:
+
+    theta1 = atan2(y, x)            (or + pi: the tip reaching back over the base)
+    wrist  = (r, z) - L4 (cos gamma, sin gamma)
+    theta3 = +-acos((|wrist|^2 - L2^2 - L3^2) / (2 L2 L3))      (two elbow branches)
+    theta2 = atan2(wrist) - atan2(L3 sin theta3, L2 + L3 cos theta3)
+    theta4 = gamma - theta2 - theta3
+
+With a pitch given, the 4 (yaw branch x elbow branch) candidates are evaluated and the best
+inside the limits wins. Position only, the pitch is searched: a coarse scan of gamma over its
+whole range, then a ternary-search refinement around the best grid point, of a score that is
+the largest limit violation over the joints (negative inside: minus the smallest margin).
+Minimising it picks, among all in-limit solutions, the one farthest from every limit.
+
+Targets with no in-limit solution get their nearest reachable configuration: the best
+candidate plus the nearest points of a coarse joint-space grid, each polished by the
+limit-aware DLS (ik_net.ik_dls), the closest kept; ``reachable`` is then False.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ik_net import ik_dls
+from ik_net.arm import Arm
+from ik_net.ik_result import REACH_TOL_M, IKResult, as_targets, make_result, wrap_angle
+
+SCAN_POINTS = 96  # coarse pitch grid over the pitch range (about 2.2 deg steps on paper4dof)
+REFINE_ITERS = 40  # ternary steps: bracket shrinks by (2/3)^40 ~ 1e-7
+CHUNK = 4096  # targets per scan batch (memory: CHUNK x 4 x SCAN_POINTS floats per array)
+NEAREST_GRID = 9  # joint-space grid per joint for nearest-point seeds (9^4 = 6561 configs)
+NEAREST_SEEDS = 6
+
+
+class AnalyticIKError(ValueError):
+    """The arm's structure is not one this closed form solves."""
+
+
+@dataclass(frozen=True)
+class Geometry:
+    offsets: np.ndarray  # (4,) DH theta offsets
+    lo: np.ndarray  # (4,) limits in DH-angle space (joint limits + offsets)
+    hi: np.ndarray
+    d1: float
+    a1: float
+    up: float  # +1 if alpha1 = +90 deg, -1 if -90 deg
+    links: tuple[float, float, float]  # L2, L3, L4
+
+    @classmethod
+    def of(cls, arm: Arm) -> Geometry:
+        dh = arm.dh
+        if arm.dof != 4:
+            raise AnalyticIKError(f"{arm.source}: analytic IK needs 4 joints, arm has {arm.dof}")
+        if abs(np.cos(dh[0, 3])) > 1e-9:
+            raise AnalyticIKError(f"{arm.source}: analytic IK needs joint[0].alpha_deg = +-90")
+        if np.any(np.abs(np.sin(dh[1:, 3])) > 1e-9) or np.any(np.cos(dh[1:, 3]) < 0):
+            raise AnalyticIKError(f"{arm.source}: analytic IK needs alpha_deg = 0 on joints 1..3")
+        if np.any(np.abs(dh[1:, 1]) > 1e-12):
+            raise AnalyticIKError(f"{arm.source}: analytic IK needs d_m = 0 on joints 1..3")
+        l2, l3, l4 = (float(v) for v in dh[1:, 2])
+        if l2 <= 0 or l3 <= 0:
+            raise AnalyticIKError(f"{arm.source}: analytic IK needs a_m > 0 on joints 1 and 2")
+        return cls(
+            offsets=dh[:, 0].copy(),
+            lo=arm.lower_rad + dh[:, 0],
+            hi=arm.upper_rad + dh[:, 0],
+            d1=float(dh[0, 1]),
+            a1=float(dh[0, 2]),
+            up=float(np.sign(np.sin(dh[0, 3]))),
+            links=(l2, l3, l4),
+        )
+
+
+def solve(arm: Arm, targets_m: np.ndarray, pitch_rad: np.ndarray | None = None) -> IKResult:
+    """IK for (N, 3) targets; with (N,) tool pitches if given, else the pitch is searched."""
+    geo = Geometry.of(arm)
+    targets, pitch = as_targets(targets_m, pitch_rad)
+    theta = np.empty((len(targets), 4))
+    score = np.empty(len(targets))
+    for start in range(0, len(targets), CHUNK):
+        part = slice(start, start + CHUNK)
+        theta[part], score[part] = _solve_chunk(geo, targets[part], None if pitch is None else pitch[part])
+    q = np.clip(theta - geo.offsets, arm.lower_rad, arm.upper_rad)
+    result = make_result(arm, "analytic", targets, q, pitch)
+    bad = np.flatnonzero(~result.reachable)
+    if bad.size:
+        q[bad] = _nearest(arm, targets[bad], None if pitch is None else pitch[bad], q[bad])
+        result = make_result(arm, "analytic", targets, q, pitch)
+    return result
+
+
+def _solve_chunk(geo: Geometry, targets: np.ndarray, pitch: np.ndarray | None):
+    """Best DH angles (n, 4) and score (n,) over the 4 branches for a chunk of targets."""
+    n = len(targets)
+    yaw, u, v, off_plane = _yaw_branches(geo, targets)  # each (n, 2)
+    # Candidates: axis 1 = (yaw branch, elbow) pairs, 4 in all.
+    yaw4 = np.repeat(yaw, 2, axis=1)
+    u4, v4, off4 = (np.repeat(a, 2, axis=1) for a in (u, v, off_plane))
+    elbow = np.tile([1.0, -1.0], (n, 2))
+    if pitch is not None:
+        gamma = np.repeat(pitch[:, None], 4, axis=1) * geo.up
+    else:
+        gamma = _search_pitch(geo, u4, v4, off4, elbow)
+    t2, t3, t4, s = _planar(geo, u4, v4, gamma, elbow, off4)
+    best = np.argmin(s, axis=1)
+    pick = (np.arange(n), best)
+    theta = np.stack([yaw4[pick], t2[pick], t3[pick], t4[pick]], axis=1)
+    return theta, s[pick]
+
+
+def _yaw_branches(geo: Geometry, targets: np.ndarray):
+    """Base yaw (pointing at the target, or away from it) clipped into its limits, the target
+    in that arm plane (u radial from the shoulder, v up), and the off-plane distance."""
+    x, y, z = targets.T
+    phi = np.arctan2(y, x)
+    yaw = ik_dls.into_range(np.stack([phi, phi + np.pi], axis=1), geo.lo[0], geo.hi[0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    u = c * x[:, None] + s * y[:, None] - geo.a1
+    off_plane = np.abs(-s * x[:, None] + c * y[:, None])
+    v = np.repeat(((z - geo.d1) * geo.up)[:, None], 2, axis=1)
+    return yaw, u, v, off_plane
+
+
+def _planar(geo: Geometry, u, v, gamma, elbow, off_plane):
+    """Closed-form planar solve (any broadcastable shapes) and its score: the largest limit
+    violation in radians (negative = smallest margin), or the reach / off-plane shortfall."""
+    l2, l3, l4 = geo.links
+    wu = u - l4 * np.cos(gamma)
+    wv = v - l4 * np.sin(gamma)
+    dist = np.hypot(wu, wv)
+    cos3 = (dist * dist - l2 * l2 - l3 * l3) / (2 * l2 * l3)
+    t3 = elbow * np.arccos(np.clip(cos3, -1.0, 1.0))
+    t2 = np.arctan2(wv, wu) - np.arctan2(l3 * np.sin(t3), l2 + l3 * np.cos(t3))
+    t2 = _near_range(t2, geo.lo[1], geo.hi[1])
+    t3 = _near_range(t3, geo.lo[2], geo.hi[2])
+    t4 = _near_range(gamma - t2 - t3, geo.lo[3], geo.hi[3])
+    viol = np.full(np.shape(t2), -np.inf)
+    for t, i in ((t2, 1), (t3, 2), (t4, 3)):
+        viol = np.maximum(viol, np.maximum(geo.lo[i] - t, t - geo.hi[i]))
+    # A wrist point out of the 2-link annulus, or a target off the reachable yaw plane, is a
+    # violation too: metres over a link length gives comparable radians.
+    reach_short = np.maximum(dist - (l2 + l3), abs(l2 - l3) - dist)
+    scale = 1.0 / (l2 + l3)
+    viol = np.maximum(viol, np.where(reach_short > 0, reach_short * scale, -np.inf))
+    viol = np.maximum(viol, np.where(off_plane > REACH_TOL_M * 0.01, off_plane * scale, -np.inf))
+    return t2, t3, t4, viol
+
+
+def _near_range(a, lo: float, hi: float):
+    """The angle equivalent to a (mod 2 pi) nearest the middle of [lo, hi], not clipped."""
+    centre = (lo + hi) / 2
+    return centre + wrap_angle(a - centre)
+
+
+def _search_pitch(geo: Geometry, u, v, off_plane, elbow) -> np.ndarray:
+    """For each (target, branch), the tool pitch minimising the score: scan, then refine."""
+    g_lo, g_hi = float(np.sum(geo.lo[1:])), float(np.sum(geo.hi[1:]))
+    grid = np.linspace(g_lo, g_hi, SCAN_POINTS)
+    expand = (..., None)
+    score = _planar(geo, u[expand], v[expand], grid, elbow[expand], off_plane[expand])[3]
+    k = np.argmin(score, axis=-1)
+    step = grid[1] - grid[0]
+    a = np.maximum(grid[k] - step, g_lo)
+    b = np.minimum(grid[k] + step, g_hi)
+    for _ in range(REFINE_ITERS):
+        m1 = a + (b - a) / 3
+        m2 = b - (b - a) / 3
+        s1 = _planar(geo, u, v, m1, elbow, off_plane)[3]
+        s2 = _planar(geo, u, v, m2, elbow, off_plane)[3]
+        left = s1 <= s2  # minimum lies in [a, m2]
+        b = np.where(left, m2, b)
+        a = np.where(left, a, m1)
+    return (a + b) / 2
+
+
+def _nearest(arm: Arm, targets: np.ndarray, pitch: np.ndarray | None, q_best: np.ndarray) -> np.ndarray:
+    """Nearest in-limit configuration for targets with no exact solution: seeds from the
+    analytic candidate and the closest points of a joint-space grid, polished by DLS."""
+    axes = [np.linspace(lo, hi, NEAREST_GRID) for lo, hi in zip(arm.lower_rad, arm.upper_rad, strict=True)]
+    grid_q = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, arm.dof)
+    grid_p = arm.fk(grid_q)
+    seeds = [q_best]
+    for start in range(0, len(targets), 256):  # bounded memory: 256 x 6561 distances
+        part = targets[start : start + 256]
+        d2 = np.sum((part[:, None, :] - grid_p[None, :, :]) ** 2, axis=-1)
+        near = np.argsort(d2, axis=1)[:, :NEAREST_SEEDS]
+        seeds.append(grid_q[near].reshape(-1, arm.dof))
+    n = len(targets)
+    grid_seeds = np.concatenate(seeds[1:]).reshape(n, NEAREST_SEEDS, arm.dof)
+    all_seeds = np.concatenate([q_best[:, None, :], grid_seeds], axis=1).reshape(-1, arm.dof)
+    idx = np.repeat(np.arange(n), NEAREST_SEEDS + 1)
+    q, res = ik_dls.run(arm, targets[idx], None if pitch is None else pitch[idx], all_seeds, max_iter=100)
+    best = np.argmin(res.reshape(n, NEAREST_SEEDS + 1), axis=1)
+    return q.reshape(n, NEAREST_SEEDS + 1, arm.dof)[np.arange(n), best]
