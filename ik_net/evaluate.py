@@ -1,0 +1,202 @@
+"""Measuring an IK model: tip error of its joints by float64 forward kinematics.
+
+- `held_out_metrics`: mean, p95, p99, max (mm) and the within-limits fraction on fresh
+  random reachable targets (FK of joint-uniform joints, from a seed stream no training set
+  uses).
+- `paper_points`: the paper's 7 test points (SPEC.md Table 2), with the paper's own errors.
+- `averaging_floor`: what the paper's joint-MSE recipe cannot avoid. Every target of this
+  redundant arm has a curve of joint solutions; a least-squares regressor on (target, joints)
+  pairs converges to their conditional mean, which is not a solution. Estimated by binning a
+  large joint-uniform cloud into voxels and taking, per voxel, the FK of the mean joints
+  against the mean tip.
+- `evaluate`: the `armctl eval` JSON, one block per engine in `EVAL_BLOCKS` ("float" is the
+  float64 network, engine ``ann``; the fixed-point work adds ``fixed`` and ``firmware``:
+  a block appears as soon as its engine is importable from ``ik_net.engines``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ik_net.arm import Arm
+from ik_net.data import held_out_targets, sample_joints
+
+# JSON block name -> engine name in ik_net.engines. An engine that is not importable yet is
+# skipped. Every engine listed must accept a ``model_path`` keyword (None = shipped default).
+EVAL_BLOCKS: dict[str, str] = {"float": "ann", "fixed": "fixed", "firmware": "firmware"}
+EVAL_ENGINES: tuple[str, ...] = tuple(EVAL_BLOCKS.values())
+DEFAULT_EVAL_N = 10_000
+DEFAULT_EVAL_SEED = 2024
+
+# SPEC.md: the paper's 7 test points (cm), its ANN answer (deg) and what that answer reaches.
+PAPER_DESIRED_CM = np.array(
+    [
+        [16.39, 1.722, 21.1],
+        [21.0, 5.0, 15.0],
+        [18.54, 8.25, 12.28],
+        [24.0, 16.5, 7.3],
+        [12.0, 9.0, 21.0],
+        [8.0, 4.0, 25.0],
+        [14.0, 11.0, 16.0],
+    ]
+)
+PAPER_JOINTS_DEG = np.array(
+    [
+        [5.847, 22.54, 15.157, 54.94],
+        [13.439, 4.959, 13.167, 59.95],
+        [23.68, 2.085, 3.724, 82.43],
+        [34.82, 0.656, 3.922, 28.86],
+        [36.81, 22.69, 15.31, 61.84],
+        [26.69, 39.88, 15.32, 57.07],
+        [38.24, 6.928, 13.94, 76.61],
+    ]
+)
+PAPER_OBTAINED_CM = np.array(
+    [
+        [16.42, 1.68, 21.16],
+        [21.10, 5.04, 14.96],
+        [18.57, 8.14, 12.44],
+        [23.92, 16.64, 7.04],
+        [12.08, 9.04, 21.08],
+        [8.05, 4.05, 24.98],
+        [13.97, 11.00, 15.91],
+    ]
+)
+
+
+def paper_targets_m() -> np.ndarray:
+    return PAPER_DESIRED_CM * 1e-2
+
+
+def paper_errors_mm() -> np.ndarray:
+    """The paper's own per-point error: Table 2 desired vs obtained (1.41 mm mean, 3.03 max)."""
+    return np.linalg.norm(PAPER_OBTAINED_CM - PAPER_DESIRED_CM, axis=1) * 10.0
+
+
+def error_summary(error_m: np.ndarray, within_limits: np.ndarray) -> dict[str, float]:
+    e = np.asarray(error_m, dtype=float) * 1e3
+    return {
+        "mean_mm": float(e.mean()),
+        "p95_mm": float(np.quantile(e, 0.95)),
+        "p99_mm": float(np.quantile(e, 0.99)),
+        "max_mm": float(e.max()),
+        "within_limits": float(np.mean(within_limits)),
+    }
+
+
+def get_solver(engine: str) -> Callable | None:
+    """The engine's solve function, or None when it is not available (yet)."""
+    from ik_net.engines import EngineError, get_engine
+
+    try:
+        return get_engine(engine)
+    except EngineError:
+        return None
+
+
+def held_out_metrics(
+    arm: Arm,
+    engine: str = "ann",
+    model_path: str | Path | None = None,
+    n: int = DEFAULT_EVAL_N,
+    seed: int = DEFAULT_EVAL_SEED,
+    sampling: str = "joint",
+) -> dict[str, float]:
+    solver = get_solver(engine)
+    if solver is None:
+        raise ValueError(f"engine {engine!r} is not available")
+    targets = held_out_targets(arm, n, seed, sampling).p_m
+    res = solver(arm, targets, None, model_path=model_path)
+    return error_summary(res.error_m, res.within_limits)
+
+
+def paper_points(arm: Arm, engine: str = "ann", model_path: str | Path | None = None) -> list[dict]:
+    solver = get_solver(engine)
+    if solver is None:
+        raise ValueError(f"engine {engine!r} is not available")
+    res = solver(arm, paper_targets_m(), None, model_path=model_path)
+    rows = []
+    for k, target in enumerate(paper_targets_m()):
+        rows.append(
+            {
+                "desired_mm": (target * 1e3).tolist(),
+                "reached_mm": (res.position_m[k] * 1e3).tolist(),
+                "error_mm": float(res.error_m[k] * 1e3),
+                "joints_deg": np.rad2deg(res.joints_rad[k]).tolist(),
+            }
+        )
+    return rows
+
+
+def evaluate(
+    arm: Arm,
+    model_path: str | Path | None = None,
+    n: int = DEFAULT_EVAL_N,
+    seed: int = DEFAULT_EVAL_SEED,
+) -> dict:
+    """The `armctl eval --json` document: a block per available engine, then the 7 points."""
+    out: dict = {}
+    targets = held_out_targets(arm, n, seed).p_m
+    for block, engine in EVAL_BLOCKS.items():
+        solver = get_solver(engine)
+        if solver is None:
+            if block == "float":
+                raise ValueError("engine 'ann' is not available")
+            continue
+        res = solver(arm, targets, None, model_path=model_path)
+        out[block] = error_summary(res.error_m, res.within_limits)
+    out["paper_points"] = paper_points(arm, "ann", model_path)
+    return out
+
+
+def averaging_floor(
+    arm: Arm,
+    n_ref: int = 2_000_000,
+    voxel_m: float = 0.005,
+    min_count: int = 8,
+    seed: int = 7,
+) -> dict[str, float]:
+    """Error of the ideal joint-MSE regressor (the per-voxel mean of the joint solutions).
+
+    Returns tip error of FK(mean joints) vs mean tip over voxels holding >= min_count points,
+    weighted by their counts (so it is the error over joint-uniform targets, the paper's
+    distribution), and the RMS spread of the joint solutions around their mean (deg): how
+    redundant the data is. The voxel's own size adds about 0.04 mm (FK curvature over 5 mm).
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0xA7E]))
+    # FK in chunks: arm.fk holds (N, dof + 1, 4, 4) poses, 1.3 GB for 2M points at once.
+    q_all = np.concatenate([sample_joints(arm, min(200_000, n_ref - s), rng) for s in range(0, n_ref, 200_000)])
+    p_all = np.concatenate([arm.fk(q_all[s : s + 200_000]) for s in range(0, n_ref, 200_000)])
+    origin = p_all.min(axis=0)
+    idx = np.floor((p_all - origin) / voxel_m).astype(np.int64)
+    key = (idx[:, 0] * 4096 + idx[:, 1]) * 4096 + idx[:, 2]
+    _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    dof = arm.dof
+    sums_q = np.stack([np.bincount(inv, q_all[:, j]) for j in range(dof)], axis=1)
+    sums_q2 = np.stack([np.bincount(inv, q_all[:, j] ** 2) for j in range(dof)], axis=1)
+    sums_p = np.stack([np.bincount(inv, p_all[:, j]) for j in range(3)], axis=1)
+    keep = counts >= min_count
+    c = counts[keep][:, None]
+    q_mean, p_mean = sums_q[keep] / c, sums_p[keep] / c
+    var = np.maximum(sums_q2[keep] / c - q_mean**2, 0.0)
+    err_mm = np.linalg.norm(arm.fk(q_mean) - p_mean, axis=1) * 1e3
+    w = counts[keep] / counts[keep].sum()
+    order = np.argsort(err_mm)
+    cdf = np.cumsum(w[order])
+
+    def wq(p: float) -> float:
+        return float(err_mm[order][np.searchsorted(cdf, p)])
+
+    return {
+        "mean_mm": float(np.sum(w * err_mm)),
+        "p95_mm": wq(0.95),
+        "p99_mm": wq(0.99),
+        "max_mm": float(err_mm.max()),
+        "joint_spread_rms_deg": float(np.rad2deg(np.sqrt(np.sum(w * var.sum(axis=1))))),
+        "voxel_mm": voxel_m * 1e3,
+        "n_ref": n_ref,
+        "voxels": int(keep.sum()),
+    }

@@ -1,0 +1,373 @@
+"""Training the IK network: Levenberg-Marquardt as MATLAB's trainlm does it, and Adam.
+
+Losses (residuals per sample, all trained as a mean of squares):
+
+- ``joint`` (the paper): ``(q_net - q_data) / half_range``, the joint angles mapped to
+  [-1, 1] as MATLAB's mapminmax does. A 3D target of this 4-joint arm has a whole curve of
+  solutions; the data holds whichever one made the point, so the least-squares answer is
+  their average, which is not a solution. `ik_net.evaluate.averaging_floor` measures how much.
+- ``fk``: ``(fk(q_net) - p) / 1 mm`` through the differentiable forward kinematics, plus
+  ``sqrt(w) (q_net - q_mid) / half_range``: a small pull toward the middle of every joint
+  range. Position decides where the tip goes; the posture term only picks, among the
+  solutions, the one nearest mid-range, so the map stays on one smooth branch and away from
+  the limits where the bounded head saturates.
+
+Levenberg-Marquardt (MATLAB trainlm): per epoch, the residual Jacobian J (via
+``torch.func.vmap(jacrev(...))``) on a batch of points, then ``(J^T J + mu I) dw = J^T e``
+in float64; mu starts at 1e-3, x0.1 after a step that lowers the batch loss, x10 after one
+that does not (retrying), and training stops when mu exceeds 1e10, the gradient norm falls
+below min_grad, or the validation loss failed to improve max_fail epochs in a row. The best
+validation model is kept.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from torch.func import jacrev, vmap
+
+from ik_net.arm import Arm
+from ik_net.data import make_dataset
+from ik_net.fk_torch import fk_torch
+from ik_net.model import IKModel
+from ik_net.nets import DTYPE, IKNet, build_net
+
+METHODS = ("lm", "adam")
+LOSSES = ("joint", "fk")
+POS_UNIT_M = 1e-3  # fk residuals in millimetres
+REPORT_EVERY = 10  # history entries in the report, every N epochs
+
+
+@dataclass
+class TrainConfig:
+    method: str = "lm"
+    loss: str = "fk"
+    hidden: list[int] = field(default_factory=lambda: [10, 10, 10, 10])
+    activation: str = "tanh"
+    epochs: int = 1000
+    n_train: int = 20_000
+    n_val: int = 4_000
+    seed: int = 0
+    sampling: str = "mixed"  # joint | workspace | mixed (see ik_net.data)
+    posture_weight: float = 1e-3
+    time_limit_s: float | None = None
+    # Levenberg-Marquardt (MATLAB trainlm defaults)
+    lm_batch: int = 4_000  # points per LM epoch (a fresh random subset when n_train is larger)
+    mu: float = 1e-3
+    mu_dec: float = 0.1
+    mu_inc: float = 10.0
+    mu_max: float = 1e10
+    max_fail: int = 6
+    min_grad: float = 1e-7
+    warmup_epochs: int = 0  # Adam epochs before LM
+    # Adam
+    lr: float = 3e-3
+    adam_batch: int = 256
+    lbfgs_steps: int = 0  # full-batch L-BFGS iterations after Adam
+
+
+@dataclass
+class TrainState:
+    best_val: float = math.inf
+    best_theta: torch.Tensor | None = None
+    best_epoch: int = 0
+    fails: int = 0
+    epochs_run: int = 0
+    stop_reason: str = "epochs"
+    history: list[dict] = field(default_factory=list)
+
+
+def validate_config(cfg: TrainConfig) -> None:
+    if cfg.method not in METHODS:
+        raise ValueError(f"method {cfg.method!r}: expected one of {', '.join(METHODS)}")
+    if cfg.loss not in LOSSES:
+        raise ValueError(f"loss {cfg.loss!r}: expected one of {', '.join(LOSSES)}")
+    if not cfg.hidden or min(cfg.hidden) < 1:
+        raise ValueError("hidden: expected one or more positive layer sizes")
+    if cfg.epochs < 0 or cfg.n_train < 2 or cfg.n_val < 1:
+        raise ValueError("epochs >= 0, n_train >= 2 and n_val >= 1 expected")
+
+
+def set_determinism(seed: int, threads: int = 2) -> torch.Generator:
+    torch.manual_seed(seed)
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    return torch.Generator().manual_seed(seed)
+
+
+class Objective:
+    """Residuals of one loss for a net, per sample (vmap friendly) and batched."""
+
+    def __init__(self, arm: Arm, net: IKNet, loss: str, posture_weight: float) -> None:
+        self.arm, self.net, self.loss = arm, net, loss
+        self.mid = 0.5 * (net.lower_rad + net.upper_rad)
+        self.half = 0.5 * (net.upper_rad - net.lower_rad)
+        self.sqrt_w = math.sqrt(posture_weight)
+
+    def residual_q(self, q: torch.Tensor, p: torch.Tensor, q_data: torch.Tensor) -> torch.Tensor:
+        if self.loss == "joint":
+            return (q - q_data) / self.half
+        pos = (fk_torch(self.arm, q) - p) / POS_UNIT_M
+        posture = self.sqrt_w * (q - self.mid) / self.half
+        return torch.cat([pos, posture], dim=-1)
+
+    def residual_flat(self, theta: torch.Tensor, p: torch.Tensor, q_data: torch.Tensor) -> torch.Tensor:
+        return self.residual_q(self.net.forward_flat(theta, p), p, q_data)
+
+    def loss_flat(self, theta: torch.Tensor, p: torch.Tensor, q_data: torch.Tensor) -> float:
+        with torch.no_grad():
+            return float(self.residual_flat(theta, p, q_data).square().mean())
+
+    def loss_module(self, p: torch.Tensor, q_data: torch.Tensor) -> torch.Tensor:
+        return self.residual_q(self.net(p), p, q_data).square().mean()
+
+    def jacobian_jacrev(self, theta: torch.Tensor, p: torch.Tensor, q_data: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(J, e) by ``vmap(jacrev)`` over samples: J (N * R, P), e (N * R,). The reference."""
+        jac = vmap(jacrev(self.residual_flat), in_dims=(None, 0, 0))(theta, p, q_data)
+        with torch.no_grad():
+            e = self.residual_flat(theta, p, q_data)
+        return jac.reshape(-1, theta.numel()), e.reshape(-1)
+
+    def jacobian(self, theta: torch.Tensor, p: torch.Tensor, q_data: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(J, e) as `jacobian_jacrev`, about 10x faster: the chain rule written out.
+
+        dr/dtheta = dr/dz . dz/dtheta. dz/dtheta is batched backprop through the MLP
+        (D_l = dz/da_l, the sensitivity of the outputs to layer l's pre-activation);
+        dr/dz is the head's derivative times the residual's derivative in q (the forward
+        kinematics' Jacobian, by ``vmap(jacrev(fk_torch))``, for the fk loss).
+        """
+        net = self.net
+        with torch.no_grad():
+            act_grad = {"tanh": lambda a, h: 1.0 - h * h, "relu": lambda a, h: (a > 0).to(a.dtype)}[net.activation]
+            act = {"tanh": torch.tanh, "relu": torch.relu}[net.activation]
+            ws, bs, offset = [], [], 0
+            for layer in net.layers:
+                o, i = layer.weight.shape
+                ws.append(theta[offset : offset + o * i].reshape(o, i))
+                bs.append(theta[offset + o * i : offset + o * i + o])
+                offset += o * i + o
+            hs, grads = [net.normalise(p)], []
+            for w, b in zip(ws[:-1], bs[:-1], strict=True):
+                a = hs[-1] @ w.T + b
+                h = act(a)
+                hs.append(h)
+                grads.append(act_grad(a, h))
+            z = hs[-1] @ ws[-1].T + bs[-1]
+            n, dof = z.shape
+            d = torch.eye(dof, dtype=z.dtype).expand(n, dof, dof)  # dz/da_L
+            blocks: list[torch.Tensor] = []
+            for k in range(len(ws) - 1, -1, -1):
+                blocks = [torch.einsum("nkj,ni->nkji", d, hs[k]).reshape(n, dof, -1), d, *blocks]
+                if k:
+                    d = (d @ ws[k]) * grads[k - 1].unsqueeze(1)
+            dz = torch.cat(blocks, dim=-1)  # (N, dof, P)
+            t = torch.tanh(z)
+            q = net.lower_rad + (net.upper_rad - net.lower_rad) * 0.5 * (t + 1.0)
+            dq_dz = (net.upper_rad - net.lower_rad) * 0.5 * (1.0 - t * t)  # (N, dof)
+            e = self.residual_q(q, p, q_data)
+            if self.loss == "joint":
+                dr_dq = torch.diag(1.0 / self.half).expand(n, dof, dof)
+            else:
+                jfk = vmap(jacrev(lambda qq: fk_torch(self.arm, qq)))(q) / POS_UNIT_M
+                post = torch.diag(self.sqrt_w / self.half).expand(n, dof, dof)
+                dr_dq = torch.cat([jfk, post], dim=1)
+            jac = (dr_dq * dq_dz.unsqueeze(1)) @ dz
+        return jac.reshape(-1, theta.numel()), e.reshape(-1)
+
+
+def tip_error_mm(arm: Arm, net: IKNet, p: torch.Tensor) -> torch.Tensor:
+    with torch.no_grad():
+        return torch.linalg.norm(fk_torch(arm, net(p)) - p, dim=-1) / 1e-3
+
+
+class Trainer:
+    def __init__(self, arm: Arm, cfg: TrainConfig, progress: bool = True) -> None:
+        validate_config(cfg)
+        self.arm, self.cfg, self.progress = arm, cfg, progress
+        self.gen = set_determinism(cfg.seed)
+        ds = make_dataset(arm, cfg.n_train, cfg.n_val, 0, seed=cfg.seed, sampling=cfg.sampling)
+        t = lambda a: torch.as_tensor(a, dtype=DTYPE)  # noqa: E731
+        self.p_train, self.q_train = t(ds["train"].p_m), t(ds["train"].q_rad)
+        self.p_val, self.q_val = t(ds["val"].p_m), t(ds["val"].q_rad)
+        in_min, in_max = ds["train"].p_m.min(axis=0), ds["train"].p_m.max(axis=0)
+        self.net = build_net(cfg.hidden, cfg.activation, in_min, in_max, arm.lower_rad, arm.upper_rad, self.gen)
+        self.obj = Objective(arm, self.net, cfg.loss, cfg.posture_weight)
+        self.state = TrainState()
+        self.t0 = time.monotonic()
+
+    # -- shared bookkeeping ------------------------------------------------------------------
+    def out_of_time(self) -> bool:
+        return self.cfg.time_limit_s is not None and time.monotonic() - self.t0 > self.cfg.time_limit_s
+
+    def check_val(self, epoch: int, train_loss: float, extra: dict | None = None) -> tuple[float, float]:
+        """Validation loss and mean tip error; keeps the best; counts failures (trainlm)."""
+        theta = self.net.flat_params()
+        val = self.obj.loss_flat(theta, self.p_val, self.q_val)
+        val_mm = float(tip_error_mm(self.arm, self.net, self.p_val).mean())
+        st = self.state
+        if val < st.best_val:
+            st.best_val, st.best_theta, st.best_epoch, st.fails = val, theta.clone(), epoch, 0
+        else:
+            st.fails += 1
+        if epoch % REPORT_EVERY == 0 or epoch <= 1:
+            row = {"epoch": epoch, "loss": train_loss, "val_loss": val, "val_mean_mm": val_mm}
+            st.history.append(row | (extra or {}))
+        return val, val_mm
+
+    def bar(self, total: int, desc: str):
+        from tqdm import tqdm
+
+        return tqdm(total=total, desc=desc, disable=not self.progress, unit="ep", dynamic_ncols=True)
+
+    # -- Adam --------------------------------------------------------------------------------
+    def run_adam(self, epochs: int, epoch0: int = 0) -> None:
+        cfg, st = self.cfg, self.state
+        opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(epochs, 1), eta_min=cfg.lr * 0.02)
+        n = len(self.p_train)
+        with self.bar(epochs, "adam") as bar:
+            for ep in range(1, epochs + 1):
+                perm = torch.randperm(n, generator=self.gen)
+                total = 0.0
+                for i in range(0, n, cfg.adam_batch):
+                    idx = perm[i : i + cfg.adam_batch]
+                    opt.zero_grad()
+                    loss = self.obj.loss_module(self.p_train[idx], self.q_train[idx])
+                    loss.backward()
+                    opt.step()
+                    total += float(loss) * len(idx)
+                sched.step()
+                st.epochs_run = epoch0 + ep
+                _, val_mm = self.check_val(epoch0 + ep, total / n, {"phase": "adam"})
+                bar.set_postfix(loss=f"{total / n:.3g}", val_mm=f"{val_mm:.3f}")
+                bar.update()
+                if self.out_of_time():
+                    st.stop_reason = "time_limit"
+                    return
+        if cfg.lbfgs_steps:
+            self.run_lbfgs(epoch0 + epochs)
+
+    def run_lbfgs(self, epoch0: int) -> None:
+        opt = torch.optim.LBFGS(self.net.parameters(), lr=1.0, max_iter=20, history_size=50, line_search_fn="strong_wolfe")
+
+        def closure():
+            opt.zero_grad()
+            loss = self.obj.loss_module(self.p_train, self.q_train)
+            loss.backward()
+            return loss
+
+        steps = max(1, self.cfg.lbfgs_steps // 20)
+        with self.bar(steps, "lbfgs") as bar:
+            for k in range(1, steps + 1):
+                loss = float(opt.step(closure))
+                self.state.epochs_run = epoch0 + k
+                _, val_mm = self.check_val(epoch0 + k, loss, {"phase": "lbfgs"})
+                bar.set_postfix(loss=f"{loss:.3g}", val_mm=f"{val_mm:.3f}")
+                bar.update()
+                if self.out_of_time():
+                    self.state.stop_reason = "time_limit"
+                    return
+
+    # -- Levenberg-Marquardt -----------------------------------------------------------------
+    def lm_batch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        n = len(self.p_train)
+        if n <= self.cfg.lm_batch:
+            return self.p_train, self.q_train
+        idx = torch.randperm(n, generator=self.gen)[: self.cfg.lm_batch]
+        return self.p_train[idx], self.q_train[idx]
+
+    def run_lm(self, epochs: int, epoch0: int = 0) -> None:
+        cfg, st, obj = self.cfg, self.state, self.obj
+        theta = self.net.flat_params()
+        eye = torch.eye(theta.numel(), dtype=DTYPE)
+        mu = cfg.mu
+        with self.bar(epochs, "lm") as bar:
+            for ep in range(1, epochs + 1):
+                p, q = self.lm_batch()
+                jac, e = obj.jacobian(theta, p, q)
+                perf = float(e.square().mean())
+                jtj, grad = jac.T @ jac, jac.T @ e
+                # d(mean e^2)/dw = 2 J^T e / n: the gradient trainlm tests against min_grad
+                if float(torch.linalg.norm(grad)) * 2.0 / e.numel() < cfg.min_grad:
+                    st.stop_reason = "min_grad"
+                    break
+                while mu <= cfg.mu_max:
+                    dw = torch.linalg.solve(jtj + mu * eye, grad)
+                    trial = theta - dw
+                    new_perf = obj.loss_flat(trial, p, q)
+                    if math.isfinite(new_perf) and new_perf < perf:
+                        theta, perf = trial, new_perf
+                        mu = max(mu * cfg.mu_dec, 1e-20)
+                        break
+                    mu *= cfg.mu_inc
+                if mu > cfg.mu_max:
+                    st.stop_reason = "mu_max"
+                    break
+                self.net.set_flat_params(theta)
+                st.epochs_run = epoch0 + ep
+                _, val_mm = self.check_val(epoch0 + ep, perf, {"phase": "lm", "mu": mu})
+                bar.set_postfix(loss=f"{perf:.3g}", val_mm=f"{val_mm:.3f}", mu=f"{mu:.0e}")
+                bar.update()
+                if st.fails >= cfg.max_fail:
+                    st.stop_reason = "max_fail"
+                    break
+                if self.out_of_time():
+                    st.stop_reason = "time_limit"
+                    break
+
+    # -- top level ---------------------------------------------------------------------------
+    def run(self) -> tuple[IKModel, dict]:
+        cfg = self.cfg
+        try:
+            if cfg.method == "adam":
+                self.run_adam(cfg.epochs)
+            else:
+                if cfg.warmup_epochs:
+                    self.run_adam(cfg.warmup_epochs)
+                    # LM starts from the warm start's best, not its last step.
+                    if self.state.best_theta is not None:
+                        self.net.set_flat_params(self.state.best_theta)
+                    self.state.fails = 0
+                if not self.out_of_time():
+                    self.run_lm(cfg.epochs, self.state.epochs_run)
+        except KeyboardInterrupt:
+            self.state.stop_reason = "interrupted"
+        return self.finish()
+
+    def finish(self) -> tuple[IKModel, dict]:
+        st = self.state
+        if st.best_theta is not None:
+            self.net.set_flat_params(st.best_theta)
+        err = tip_error_mm(self.arm, self.net, self.p_val).numpy()
+        report = {
+            "config": asdict(self.cfg),
+            "n_params": int(self.net.flat_params().numel()),
+            "epochs_run": st.epochs_run,
+            "best_epoch": st.best_epoch,
+            "stop_reason": st.stop_reason,
+            "train_time_s": round(time.monotonic() - self.t0, 2),
+            "best_val_loss": st.best_val,
+            "val_mean_mm": float(err.mean()),
+            "val_p99_mm": float(np.quantile(err, 0.99)),
+            "val_max_mm": float(err.max()),
+            "torch_version": torch.__version__,
+            "history": st.history,
+        }
+        meta = {
+            "method": self.cfg.method,
+            "loss": self.cfg.loss,
+            "seed": self.cfg.seed,
+            "hidden": list(self.cfg.hidden),
+            "training": report,
+        }
+        model = self.net.to_ikmodel(self.arm.name, self.arm.hash, meta)
+        return model, report
+
+
+def train(arm: Arm, cfg: TrainConfig, progress: bool = True) -> tuple[IKModel, dict]:
+    """Train a model for `arm`; returns the best-validation model and the training report."""
+    return Trainer(arm, cfg, progress).run()
