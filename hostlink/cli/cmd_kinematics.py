@@ -289,7 +289,7 @@ def _result_cells(res, k: int) -> list[str]:
     return [
         *joints,
         *reached,
-        f"{res.error_m[k] * 1000:.6g}",
+        f"{res.error_m[k] * 1000:.9g}",
         "true" if res.reachable[k] else "false",
         "true" if res.within_limits[k] else "false",
     ]
