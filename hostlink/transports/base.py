@@ -1,0 +1,279 @@
+"""The transport base classes: the base owns the rules, a backend fills in one primitive.
+
+``Transport`` frames packets with the protocol codec, runs the receive loop with its
+timeout, keeps the counters and the optional capture log. A byte-stream backend (serial,
+in-process UART) implements only ``_write_raw(data)`` / ``_read_raw(timeout_s)``; a frame
+backend (CAN) only ``_send_frame(arbitration_id, data)`` / ``_recv_frame(timeout_s)``.
+
+Time: ``now()`` and ``sleep()`` belong to the transport, so a simulated transport can answer
+them in simulated time (a read with a timeout advances the simulated clock instead of
+sleeping) and everything above it (client timeouts, heartbeats, polling) follows.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from hostlink.errors import ArmLinkError
+
+
+@dataclass
+class LinkStats:
+    """Counters of one link, host side."""
+
+    tx_packets: int = 0
+    rx_packets: int = 0
+    tx_bytes: int = 0
+    rx_bytes: int = 0
+    tx_frames: int = 0  # CAN frames (a segmented packet is several)
+    rx_frames: int = 0
+    decode_errors: int = 0  # garbage, bad CRC, bad length, broken segmentation (from the decoder)
+
+    def as_dict(self) -> dict[str, int]:
+        return asdict(self)
+
+
+class CaptureLog:
+    """Serial capture: one text line per raw read or write.
+
+    Format (documented in docs/HOST.md)::
+
+        # armctl serial capture v1; columns: time_s direction hex
+        0.000123 TX 00a1b2...
+        0.001456 RX 0203...
+
+    ``time_s`` is seconds since the log was opened, in the transport's clock (simulated time
+    for ``sim:``), direction is TX (host -> device) or RX, and hex is the raw bytes exactly as
+    written/read (COBS frames with their 0x00 delimiters), so the file can be replayed through
+    ``SerialDecoder``.
+    """
+
+    def __init__(self, path: str | Path, clock: Callable[[], float]) -> None:
+        self._fh: TextIO = open(path, "w", encoding="ascii")  # noqa: SIM115 - closed by close()
+        self._clock = clock
+        self._t0 = clock()
+        self._lock = threading.Lock()
+        self._fh.write("# armctl serial capture v1; columns: time_s direction hex\n")
+
+    def record(self, direction: str, data: bytes) -> None:
+        if not data:
+            return
+        with self._lock:
+            self._fh.write(f"{self._clock() - self._t0:.6f} {direction} {data.hex()}\n")
+
+    def close(self) -> None:
+        with self._lock:
+            if not self._fh.closed:
+                self._fh.close()
+
+
+def read_capture(path: str | Path) -> list[tuple[float, str, bytes]]:
+    """Read a capture log back: [(time_s, "TX"|"RX", bytes)]."""
+    rows = []
+    for line in Path(path).read_text(encoding="ascii").splitlines():
+        if not line or line.startswith("#"):
+            continue
+        t, direction, hexdata = line.split()
+        rows.append((float(t), direction, bytes.fromhex(hexdata)))
+    return rows
+
+
+class Transport(ABC):
+    """One link to one bus or port, carrying protocol packets.
+
+    Thread rules: ``send`` may be called from several threads (a heartbeat thread and the
+    caller); ``recv`` from one thread at a time.
+    """
+
+    #: True when time is simulated (``sim:``): no background threads, ``sleep`` runs the MCU.
+    simulated: bool = False
+    #: what the URL named, for messages and reports
+    url: str = ""
+
+    def __init__(self) -> None:
+        self.stats = LinkStats()
+        self._send_lock = threading.Lock()
+        self._pending: deque[Any] = deque()
+        self._closed = False
+
+    # -- time: real by default, simulated backends override both ----------------------------
+    def now(self) -> float:
+        """Seconds on this link's clock (monotonic; simulated for ``sim:``)."""
+        return time.monotonic()
+
+    def sleep(self, seconds: float) -> None:
+        """Let ``seconds`` pass on this link's clock."""
+        if seconds > 0:
+            time.sleep(seconds)
+
+    # -- packets -------------------------------------------------------------------------------
+    def send(self, packet: Any, signer: Any = None) -> None:
+        """Frame ``packet`` with the protocol codec (signing it with ``signer`` if given) and
+        write it."""
+        self._check_open()
+        with self._send_lock:
+            self._send_packet(packet, signer)
+            self.stats.tx_packets += 1
+
+    def recv(self, timeout_s: float) -> Any | None:
+        """The next decoded packet, or None when ``timeout_s`` passes on this link's clock."""
+        self._check_open()
+        deadline = self.now() + max(0.0, timeout_s)
+        while not self._pending:
+            remaining = deadline - self.now()
+            if remaining <= 0:
+                # one last non-blocking look, so a zero timeout still drains what is there
+                self._pending.extend(self._receive_some(0.0))
+                break
+            self._pending.extend(self._receive_some(remaining))
+        if not self._pending:
+            return None
+        self.stats.rx_packets += 1
+        return self._pending.popleft()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._close()
+
+    def __enter__(self) -> Transport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise ArmLinkError(f"transport {self.url or type(self).__name__} is closed")
+
+    # -- what the two families fill in ------------------------------------------------------
+    @abstractmethod
+    def _send_packet(self, packet: Any, signer: Any) -> None: ...
+
+    @abstractmethod
+    def _receive_some(self, timeout_s: float) -> list[Any]:
+        """Wait up to ``timeout_s`` for input and return the packets it completed (maybe none)."""
+
+    def _close(self) -> None:  # noqa: B027 - optional hook: a backend's own cleanup
+        pass
+
+
+class StreamTransport(Transport):
+    """A byte stream carrying COBS frames (serial port, pty, TCP, in-process UART)."""
+
+    def __init__(self, capture_path: str | Path | None = None) -> None:
+        super().__init__()
+        from hostlink.protocol.framing import SerialDecoder
+
+        self._decoder = SerialDecoder()
+        self._capture = CaptureLog(capture_path, self.now) if capture_path else None
+
+    def _send_packet(self, packet: Any, signer: Any) -> None:
+        from hostlink.protocol.framing import encode_serial
+
+        self.write_raw(encode_serial(packet, signer=signer), _locked=True)
+
+    def write_raw(self, data: bytes, _locked: bool = False) -> None:
+        """Write raw bytes as they are (tests use it for bad CRC / bad length frames)."""
+        self._check_open()
+        if not _locked:
+            with self._send_lock:
+                self.write_raw(data, _locked=True)
+            return
+        self._write_raw(bytes(data))
+        self.stats.tx_bytes += len(data)
+        if self._capture:
+            self._capture.record("TX", data)
+
+    def _receive_some(self, timeout_s: float) -> list[Any]:
+        data = self._read_raw(timeout_s)
+        if not data:
+            return []
+        self.stats.rx_bytes += len(data)
+        if self._capture:
+            self._capture.record("RX", data)
+        packets = list(self._decoder.feed(data))
+        self.stats.decode_errors = _error_count(self._decoder)
+        return packets
+
+    def _close(self) -> None:
+        try:
+            self._close_stream()
+        finally:
+            if self._capture:
+                self._capture.close()
+
+    @abstractmethod
+    def _write_raw(self, data: bytes) -> None: ...
+
+    @abstractmethod
+    def _read_raw(self, timeout_s: float) -> bytes:
+        """Up to a few KiB of whatever arrived within ``timeout_s`` (b"" on timeout)."""
+
+    def _close_stream(self) -> None:
+        pass
+
+
+class FrameTransport(Transport):
+    """A CAN bus: packets are mapped to 11-bit frames by the protocol's CAN mapping."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        from hostlink.protocol.can_mapping import CanDecoder
+
+        self._decoder = CanDecoder()
+
+    def _send_packet(self, packet: Any, signer: Any) -> None:
+        from hostlink.protocol.can_mapping import encode_can
+
+        for arbitration_id, data in encode_can(packet, signer=signer):
+            self._send_one(arbitration_id, bytes(data))
+
+    def send_frame(self, arbitration_id: int, data: bytes) -> None:
+        """Send one raw CAN frame (tests use it for unknown ids and bad lengths)."""
+        self._check_open()
+        with self._send_lock:
+            self._send_one(arbitration_id, bytes(data))
+
+    def _send_one(self, arbitration_id: int, data: bytes) -> None:
+        self._send_frame(arbitration_id, data)
+        self.stats.tx_frames += 1
+        self.stats.tx_bytes += len(data)
+
+    def _receive_some(self, timeout_s: float) -> list[Any]:
+        frame = self._recv_frame(timeout_s)
+        if frame is None:
+            return []
+        arbitration_id, data = frame
+        self.stats.rx_frames += 1
+        self.stats.rx_bytes += len(data)
+        # segment timeouts run on the link's clock (simulated for sim:)
+        packet = self._decoder.feed(arbitration_id, bytes(data), now=self.now())
+        self.stats.decode_errors = _error_count(self._decoder)
+        return [] if packet is None else [packet]
+
+    @abstractmethod
+    def _send_frame(self, arbitration_id: int, data: bytes) -> None: ...
+
+    @abstractmethod
+    def _recv_frame(self, timeout_s: float) -> tuple[int, bytes] | None: ...
+
+
+def _error_count(decoder: Any) -> int:
+    """The decoder's error count, whether it keeps an int or a per-kind mapping."""
+    errors = getattr(decoder, "errors", 0)
+    if isinstance(errors, int):
+        return errors
+    if isinstance(errors, dict):
+        return int(sum(errors.values()))
+    try:
+        return len(errors)
+    except TypeError:
+        return 0

@@ -1,0 +1,80 @@
+"""CAN backend through python-can: ``virtual`` (in-process, tests), ``socketcan`` (``can0``,
+``vcan0``), ``slcan`` (a USB-CAN adapter on ``/dev/ttyACM0``, a pty, or
+``socket://127.0.0.1:PORT``). Traffic logging uses python-can's own loggers: ``can.Logger(path)``
+picks ``.asc`` / ``.blf`` / ``.log`` / ``.csv`` by the file's suffix."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hostlink.errors import ArmLinkError
+from hostlink.transports.base import FrameTransport
+
+#: python-can defaults per interface that make our use work out of the box
+_INTERFACE_DEFAULTS: dict[str, dict[str, Any]] = {
+    # the adapter is opened with serial_for_url; a pty needs no settling delay, a real
+    # adapter copes too; 1 Mbit/s is what the firmware's CAN controller is set to
+    "slcan": {"sleep_after_open": 0, "bitrate": 1_000_000},
+    "virtual": {"receive_own_messages": False},
+}
+
+
+class CanTransport(FrameTransport):
+    """Packets mapped to 11-bit CAN frames on a python-can bus. Only the raw frame primitive
+    lives here."""
+
+    def __init__(
+        self,
+        interface: str,
+        channel: str,
+        log_path: str | Path | None = None,
+        **bus_kwargs: Any,
+    ) -> None:
+        import can  # python-can: imported only when a CAN link is used
+
+        self._can = can
+        kwargs = {**_INTERFACE_DEFAULTS.get(interface, {}), **bus_kwargs}
+        try:
+            self._bus = can.Bus(interface=interface, channel=channel, **kwargs)
+        except (can.CanError, OSError, ValueError, ImportError) as exc:
+            raise ArmLinkError(f"cannot open CAN {interface}:{channel}: {exc}") from exc
+        self.url = f"can:{interface}:{channel}"
+        self._logger = can.Logger(str(log_path)) if log_path else None
+        super().__init__()
+
+    def _send_frame(self, arbitration_id: int, data: bytes) -> None:
+        msg = self._can.Message(arbitration_id=arbitration_id, data=data, is_extended_id=False)
+        try:
+            self._bus.send(msg, timeout=1.0)
+        except self._can.CanError as exc:
+            raise ArmLinkError(f"CAN send on {self.url} failed: {exc}") from exc
+        if self._logger:
+            msg.timestamp = msg.timestamp or _now()
+            self._logger(msg)
+
+    def _recv_frame(self, timeout_s: float) -> tuple[int, bytes] | None:
+        try:
+            msg = self._bus.recv(timeout=max(0.0, timeout_s))
+        except self._can.CanError as exc:
+            raise ArmLinkError(f"CAN receive on {self.url} failed: {exc}") from exc
+        if msg is None:
+            return None
+        if self._logger:
+            self._logger(msg)
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            return None  # not ours: the protocol uses 11-bit data frames only
+        return msg.arbitration_id, bytes(msg.data)
+
+    def _close(self) -> None:
+        try:
+            self._bus.shutdown()
+        finally:
+            if self._logger:
+                self._logger.stop()
+
+
+def _now() -> float:
+    import time
+
+    return time.time()

@@ -1,0 +1,205 @@
+"""In-process simulator backend (``sim:``): the transport owns a simulated MCU.
+
+A read with a timeout ADVANCES SIMULATED TIME (the firmware ticks at 1 kHz) instead of
+sleeping, so client timeouts, heartbeats and polling all run in simulated time and a dry run
+goes faster than real time with the same behaviour as over a real link. No threads: the
+caller's thread drives the clock.
+
+Two links to the same simulator code:
+- ``SimSerialTransport``: COBS frames through the firmware's host UART (the default);
+- ``SimCanTransport``: CAN frames on a simulated bus with one or more nodes (``nodes=1,2``
+  or ``link=can``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hostlink.transports.base import FrameTransport, StreamTransport
+
+#: simulated time advanced per step while waiting: one firmware tick
+STEP_MS = 1
+
+
+class _SimClock:
+    """The stepping shared by both sim links: advance, collect output, call hooks."""
+
+    def __init__(self, sim: Any, collect: Callable[[], None]) -> None:
+        self.sim = sim
+        self._collect = collect
+        self.hooks: list[Callable[[float], None]] = []
+
+    def now(self) -> float:
+        return self.sim.now_us / 1e6
+
+    def step(self) -> None:
+        self.sim.run_ms(STEP_MS)
+        self._collect()  # drain the MCU's output at once, so a long wait never overflows it
+        now = self.now()
+        for hook in list(self.hooks):
+            hook(now)
+
+    def run_for(self, seconds: float) -> None:
+        end_us = self.sim.now_us + int(round(seconds * 1e6))
+        while self.sim.now_us < end_us:
+            self.step()
+
+
+class SimSerialTransport(StreamTransport):
+    """COBS frames to and from the simulated firmware's host UART."""
+
+    simulated = True
+
+    def __init__(self, sitl: Any, capture_path: str | Path | None = None, url: str = "sim:") -> None:
+        self.sitl = sitl
+        self._backlog = bytearray()
+        self._clock = _SimClock(sitl, self._collect)
+        self.url = url
+        super().__init__(capture_path)
+
+    def add_tick_hook(self, hook: Callable[[float], None]) -> None:
+        """Call ``hook(now_s)`` after every simulated step (the client's heartbeat uses it)."""
+        self._clock.hooks.append(hook)
+
+    def now(self) -> float:
+        return self._clock.now()
+
+    def sleep(self, seconds: float) -> None:
+        self._clock.run_for(seconds)
+
+    def _collect(self) -> None:
+        self._backlog += self.sitl.uart_host_read()
+
+    def _write_raw(self, data: bytes) -> None:
+        self.sitl.uart_host_write(data)
+
+    def _read_raw(self, timeout_s: float) -> bytes:
+        self._collect()
+        end_us = self.sitl.now_us + int(round(timeout_s * 1e6))
+        while not self._backlog and self.sitl.now_us < end_us:
+            self._clock.step()
+        data = bytes(self._backlog)
+        self._backlog.clear()
+        return data
+
+
+class SimCanTransport(FrameTransport):
+    """CAN frames on a simulated bus shared by one or more simulated nodes."""
+
+    simulated = True
+
+    def __init__(self, bus: Any, log_path: str | Path | None = None, url: str = "sim:") -> None:
+        self.sitl = bus
+        self._backlog: deque[tuple[int, bytes]] = deque()
+        self._clock = _SimClock(bus, self._collect)
+        self.url = url
+        self._logger = None
+        if log_path:
+            import can
+
+            self._can = can
+            self._logger = can.Logger(str(log_path))
+        super().__init__()
+
+    def add_tick_hook(self, hook: Callable[[float], None]) -> None:
+        self._clock.hooks.append(hook)
+
+    def now(self) -> float:
+        return self._clock.now()
+
+    def sleep(self, seconds: float) -> None:
+        self._clock.run_for(seconds)
+
+    def _log(self, arbitration_id: int, data: bytes, rx: bool) -> None:
+        if self._logger is not None:
+            self._logger(
+                self._can.Message(
+                    timestamp=self.now(),
+                    arbitration_id=arbitration_id,
+                    data=data,
+                    is_extended_id=False,
+                    is_rx=rx,
+                )
+            )
+
+    def _collect(self) -> None:
+        for arbitration_id, data in self.sitl.can_host_recv():
+            self._backlog.append((arbitration_id, bytes(data)))
+            self._log(arbitration_id, bytes(data), rx=True)
+
+    def _send_frame(self, arbitration_id: int, data: bytes) -> None:
+        self.sitl.can_host_send(arbitration_id, data)
+        self._log(arbitration_id, data, rx=False)
+
+    def _recv_frame(self, timeout_s: float) -> tuple[int, bytes] | None:
+        self._collect()
+        end_us = self.sitl.now_us + int(round(timeout_s * 1e6))
+        while not self._backlog and self.sitl.now_us < end_us:
+            self._clock.step()
+        return self._backlog.popleft() if self._backlog else None
+
+    def _close(self) -> None:
+        if self._logger is not None:
+            self._logger.stop()
+
+
+def parse_sim_options(query: dict[str, str]) -> dict[str, Any]:
+    """Turn ``sim:?plant=physics&servo=SG90&seed=1&nodes=1,2`` options into typed values."""
+    known = {"arm", "plant", "servo", "seed", "node", "nodes", "dry_run", "link", "log"}
+    unknown = set(query) - known
+    if unknown:
+        raise ValueError(
+            f"unknown sim option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}"
+        )
+    opts: dict[str, Any] = {}
+    for key in ("arm", "plant", "servo", "log"):
+        if key in query:
+            opts[key] = query[key]
+    try:
+        if "seed" in query:
+            opts["seed"] = int(query["seed"])
+        if "node" in query:
+            opts["node"] = int(query["node"])
+        if "nodes" in query:
+            opts["nodes"] = tuple(int(n) for n in query["nodes"].split(",") if n)
+    except ValueError as exc:
+        raise ValueError(f"sim option must be an integer (list): {exc}") from exc
+    if "dry_run" in query:
+        if query["dry_run"].lower() not in ("0", "1", "true", "false", "yes", "no"):
+            raise ValueError(f"sim option dry_run must be 0 or 1, not {query['dry_run']!r}")
+        opts["dry_run"] = query["dry_run"].lower() in ("1", "true", "yes")
+    if "link" in query:
+        if query["link"] not in ("serial", "can"):
+            raise ValueError(f"sim option link must be serial or can, not {query['link']!r}")
+        opts["link"] = query["link"]
+    return opts
+
+
+def open_sim(
+    *,
+    arm: str = "paper4dof",
+    plant: str = "kinematic",
+    servo: str = "ideal",
+    seed: int = 0,
+    node: int | None = None,
+    nodes: tuple[int, ...] | None = None,
+    dry_run: bool = False,
+    link: str | None = None,
+    log: str | Path | None = None,
+    url: str = "sim:",
+    **sitl_kwargs: Any,
+) -> SimSerialTransport | SimCanTransport:
+    """Build a simulated MCU (or a bus of them) and the link to it."""
+    common = dict(arm=arm, plant=plant, servo=servo, seed=seed, dry_run=dry_run, **sitl_kwargs)
+    if nodes and len(nodes) > 1 or link == "can":
+        from firmware_sim.sitl import SitlBus
+
+        node_ids = tuple(nodes) if nodes else (node or 1,)
+        return SimCanTransport(SitlBus(node_ids=node_ids, **common), log_path=log, url=url)
+    from firmware_sim.sitl import Sitl
+
+    node_id = node or (nodes[0] if nodes else 1)
+    return SimSerialTransport(Sitl(node_id=node_id, **common), capture_path=log, url=url)
