@@ -170,13 +170,11 @@ def _search_pitch(geo: Geometry, u, v, off_plane, elbow) -> np.ndarray:
     a = np.maximum(grid[k] - step, g_lo)
     b = np.minimum(grid[k] + step, g_hi)
     for _ in range(REFINE_ITERS):
-        m1 = a + (b - a) / 3
-        m2 = b - (b - a) / 3
-        s1 = _planar(geo, u, v, m1, elbow, off_plane)[3]
-        s2 = _planar(geo, u, v, m2, elbow, off_plane)[3]
-        left = s1 <= s2  # minimum lies in [a, m2]
-        b = np.where(left, m2, b)
-        a = np.where(left, a, m1)
+        m = np.stack([a + (b - a) / 3, b - (b - a) / 3], axis=-1)  # both probes in one call
+        s = _planar(geo, u[expand], v[expand], m, elbow[expand], off_plane[expand])[3]
+        left = s[..., 0] <= s[..., 1]  # minimum lies in [a, m2]
+        b = np.where(left, m[..., 1], b)
+        a = np.where(left, a, m[..., 0])
     return (a + b) / 2
 
 
