@@ -1,0 +1,161 @@
+"""Opening the link a dry run drives: the in-process simulator, the simulator served in
+lock-step behind a real pty / TCP / CAN endpoint, or a real device.
+
+``--transport``      link                                   clock        plant truth
+serial (default)     ``sim:`` (the firmware's host UART)     simulated    yes (in process)
+pty                  serial:/dev/pts/N   (PtySerialServer)   lock-step    yes
+tcp                  serial:socket://127.0.0.1:P (TCP)       lock-step    yes
+can                  can:virtual:CH      (VirtualCanServer)  lock-step    yes
+slcan                can:slcan:/dev/pts/N (SlcanPtyServer)   lock-step    yes
+``--port`` / ``--can``  a real device                        wall clock   no (feedback only)
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any
+from urllib.parse import urlencode
+
+import numpy as np
+
+TRANSPORTS = ("serial", "pty", "tcp", "can", "slcan")
+_channels = itertools.count(1)
+
+
+@dataclass
+class SimSettings:
+    arm: str = "paper4dof"
+    plant: str = "kinematic"
+    servo: str = "ideal"
+    seed: int = 0
+    dry_run: bool = False
+    node: int = 1
+
+    def sitl_kwargs(self) -> dict[str, Any]:
+        return {"arm": self.arm, "plant": self.plant, "servo": self.servo, "seed": self.seed, "dry_run": self.dry_run}
+
+
+@dataclass
+class Link:
+    client: Any
+    clock: Any
+    probe: Any
+    transport: str
+    url: str
+    lockstep: bool
+    sitl: Any = None
+    _closers: list = field(default_factory=list)
+
+    def close(self) -> None:
+        try:
+            self.client.close()
+        finally:
+            for close in reversed(self._closers):
+                close()
+
+
+class SimClock:
+    """``sim:``: the client's own simulated clock; ``realtime`` paces it to the wall clock."""
+
+    def __init__(self, client: Any, realtime: bool = False) -> None:
+        self.client = client
+        self.realtime = realtime
+
+    def now(self) -> float:
+        return self.client.now()
+
+    def advance(self, seconds: float) -> None:
+        wall_end = time.monotonic() + seconds
+        self.client.sleep(seconds)
+        if self.realtime:
+            time.sleep(max(0.0, wall_end - time.monotonic()))
+
+
+class SitlProbe:
+    """The plant's true state, read from the Sitl in process (SI units)."""
+
+    def __init__(self, sitl: Any, node: int = 1) -> None:
+        self.sitl = sitl
+        self.node = node
+
+    def _plant(self) -> Any:
+        sitl = self.sitl
+        if hasattr(sitl, "node"):  # a SitlBus: pick our node's Sitl
+            sitl = sitl.node(self.node)
+        return sitl.plant
+
+    def tip_m(self) -> np.ndarray:
+        return np.asarray(self._plant().tip_m, dtype=float)
+
+    def joints_rad(self) -> np.ndarray:
+        return np.asarray(self._plant().joints_rad, dtype=float)
+
+    def rest_rad(self) -> np.ndarray:
+        plant = self._plant()
+        rest = getattr(plant, "rest_rad", None)
+        return np.asarray(plant.joints_rad if rest is None else rest, dtype=float)
+
+    def pulses_us(self) -> np.ndarray:
+        return np.asarray(self._plant().pulses_us, dtype=float)
+
+
+def open_sim_link(transport: str, settings: SimSettings, log: str | None = None, realtime: bool = False) -> Link:
+    """The simulator over ``transport`` (one of TRANSPORTS), with plant truth."""
+    from hostlink.client import ArmClient
+
+    if transport not in TRANSPORTS:
+        raise ValueError(f"unknown transport {transport!r} (expected one of {', '.join(TRANSPORTS)})")
+    if transport == "serial":
+        query = urlencode({k: (int(v) if isinstance(v, bool) else v) for k, v in settings.sitl_kwargs().items()})
+        url = f"sim:?{query}&node={settings.node}"
+        client = ArmClient(url, node=settings.node, log=log)
+        sitl = client.transport.sitl
+        return Link(client, SimClock(client, realtime), SitlProbe(sitl, settings.node), "serial", url, False, sitl)
+    from hostlink.dryrun.lockstep import Lockstep
+    from hostlink.simserve import make_sim
+
+    can = transport in ("can", "slcan")
+    sitl = make_sim(nodes=(settings.node,), can=can, **settings.sitl_kwargs())
+    kwargs: dict[str, Any] = {}
+    if transport == "pty":
+        from hostlink.simserve.serial_server import PtySerialServer as server_cls
+    elif transport == "tcp":
+        from hostlink.simserve.serial_server import TcpSerialServer as server_cls
+    elif transport == "can":
+        from hostlink.simserve.virtual_can import VirtualCanServer as server_cls
+
+        kwargs["channel"] = f"dryrun-{os.getpid()}-{next(_channels)}"
+    else:
+        from hostlink.simserve.slcan_server import SlcanPtyServer as server_cls
+    lock = Lockstep(sitl, server_cls, can=can, realtime=realtime, node=settings.node, **kwargs)
+    server = lock.server
+    if transport == "pty":
+        url = f"serial:{server.path}"
+    elif transport == "tcp":
+        url = f"serial:{server.url}"
+    elif transport == "can":
+        url = server.url
+    else:
+        url = f"can:slcan:{server.path}"
+    lock.start()
+    try:
+        client = ArmClient(url, node=settings.node, heartbeat_s=None, log=log, timeout_s=2.0)
+    except BaseException:
+        lock.stop()
+        raise
+    return Link(client, lock, SitlProbe(sitl, settings.node), transport, url, True, sitl, [lock.stop])
+
+
+def open_device_link(url: str, node: int = 1, log: str | None = None, dry: bool = False,
+                     key_file: str | None = None) -> Link:
+    """A real device (or anything at a URL): wall clock, feedback only."""
+    from hostlink.client import ArmClient
+    from hostlink.dryrun.runner import WallClock
+
+    client = ArmClient(url, node=node, log=log, key_file=key_file)
+    if dry:
+        client.config_set("dry_run", 1)
+    return Link(client, WallClock(), None, url.split(":", 1)[0], url, False)

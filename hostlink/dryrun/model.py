@@ -1,0 +1,137 @@
+"""The dry run's results: per waypoint, totals, and the time series behind the plots.
+
+Units: millimetres, degrees, microseconds and seconds here (this is what a user reads);
+``series`` keeps simulated-time samples for the plots.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+# The paper's Table 2 (SPEC.md): desired and obtained tip, cm -> mm, for "closer than the paper".
+PAPER_TABLE2_MM = (
+    ((163.9, 17.22, 211.0), (164.2, 16.8, 211.6)),
+    ((210.0, 50.0, 150.0), (211.0, 50.4, 149.6)),
+    ((185.4, 82.5, 122.8), (185.7, 81.4, 124.4)),
+    ((240.0, 165.0, 73.0), (239.2, 166.4, 70.4)),
+    ((120.0, 90.0, 210.0), (120.8, 90.4, 210.8)),
+    ((80.0, 40.0, 250.0), (80.5, 40.5, 249.8)),
+    ((140.0, 110.0, 160.0), (139.7, 110.0, 159.1)),
+)
+
+
+def paper_error_mm(desired_mm: tuple[float, float, float] | None) -> float | None:
+    """The paper's desired-to-obtained distance for this point, if it is one of its 7."""
+    if desired_mm is None:
+        return None
+    for desired, obtained in PAPER_TABLE2_MM:
+        if math.dist(desired, desired_mm) < 1e-6:
+            return math.dist(desired, obtained)
+    return None
+
+
+@dataclass
+class WaypointResult:
+    index: int  # 1-based over measured waypoints
+    label: str
+    line: int
+    kind: str  # move | joints
+    status: str  # reached | clamped | unreachable | fault | timeout | skipped
+    desired_mm: list[float] | None
+    reached_plant_mm: list[float] | None = None  # the plant's true tip (None on real hardware)
+    reached_feedback_mm: list[float] | None = None  # ADC -> joint angles -> FK
+    error_mm: float | None = None  # settled error vs desired (plant if known, else feedback)
+    feedback_error_mm: float | None = None
+    error_source: str = "plant"
+    settle_time_s: float | None = None
+    faults: list[str] = field(default_factory=list)
+    clamps: int = 0  # limit clamps the firmware counted during this move
+    nearest_mm: list[float] | None = None  # for an unreachable target: the firmware's nearest point
+    commanded_deg: list[float] | None = None
+    plant_deg: list[float] | None = None
+    feedback_deg: list[float] | None = None
+    pulses_us: list[int] | None = None
+    budget: dict | None = None
+    rounding_error_mm: float | None = None  # plain 1 us rounding of the commanded joints, for the snap gain
+    paper_error_mm: float | None = None
+    message: str = ""
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class DryRunReport:
+    mission: str
+    mission_source: str
+    transport: str
+    url: str
+    arm: str
+    plant: str | None
+    servo: str | None
+    seed: int | None
+    dry_run: bool
+    lockstep: bool
+    waypoints: list[WaypointResult] = field(default_factory=list)
+    faults: list[str] = field(default_factory=list)
+    stopped: bool = False
+    stop_reason: str = ""
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    cycle_budget: dict = field(default_factory=dict)
+    link: dict = field(default_factory=dict)
+    budget_summary: dict = field(default_factory=dict)
+    snapping: dict = field(default_factory=dict)
+    firmware: dict = field(default_factory=dict)
+    series: dict = field(default_factory=dict)  # name -> list (times in s)
+
+    @property
+    def errors_mm(self) -> list[float]:
+        return [w.error_mm for w in self.waypoints if w.error_mm is not None]
+
+    @property
+    def mean_error_mm(self) -> float | None:
+        e = self.errors_mm
+        return sum(e) / len(e) if e else None
+
+    @property
+    def max_error_mm(self) -> float | None:
+        e = self.errors_mm
+        return max(e) if e else None
+
+    @property
+    def ok(self) -> bool:
+        return not self.stopped and all(w.status in ("reached", "clamped") for w in self.waypoints)
+
+    def as_dict(self, with_series: bool = False) -> dict:
+        out = {
+            "mission": self.mission,
+            "mission_source": self.mission_source,
+            "transport": self.transport,
+            "url": self.url,
+            "arm": self.arm,
+            "plant": self.plant,
+            "servo": self.servo,
+            "seed": self.seed,
+            "dry_run": self.dry_run,
+            "lockstep": self.lockstep,
+            "ok": self.ok,
+            "stopped": self.stopped,
+            "stop_reason": self.stop_reason,
+            "waypoints": [w.as_dict() for w in self.waypoints],
+            "reached": sum(w.status in ("reached", "clamped") for w in self.waypoints),
+            "mean_error_mm": self.mean_error_mm,
+            "max_error_mm": self.max_error_mm,
+            "faults": self.faults,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "cycle_budget": self.cycle_budget,
+            "link": self.link,
+            "budget": self.budget_summary,
+            "snapping": self.snapping,
+            "firmware": self.firmware,
+        }
+        if with_series:
+            out["series"] = self.series
+        return out

@@ -1,0 +1,347 @@
+"""Run a mission through ``ArmClient`` and measure every waypoint.
+
+The runner sees three things, whatever the transport:
+
+- ``client``: an ``ArmClient`` (commands, status, telemetry);
+- ``clock``: ``now()`` / ``advance(seconds)``: simulated time for the simulator (in process,
+  or lock-step behind a pty/TCP/CAN server), the wall clock for a real device;
+- ``probe`` (simulator only): the plant's TRUE state (tip, joint angles, pulses), read in
+  process; None on real hardware, where the feedback (ADC -> joints -> FK) is all there is.
+
+Per waypoint: send the command (an UNREACHABLE NACK stops the mission cleanly, with the
+firmware's nearest point), poll status until the firmware stops moving, wait for the servos
+to settle (tip still to 1 um over ``SETTLE_WINDOW_S``), dwell, then measure.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from hostlink.dryrun import budget as budget_mod
+from hostlink.dryrun.model import DryRunReport, WaypointResult, paper_error_mm
+from hostlink.errors import ArmLinkError, ArmNack, ArmTimeoutError
+from hostlink.mission import Action, Mission
+
+POLL_S = 0.02  # status poll period (clock time)
+SETTLE_WINDOW_S = 0.1  # the tip must stay within SETTLE_TOL_M for this long
+SETTLE_TOL_M = 1e-6
+MOTION_MARGIN_S = 5.0  # on top of the firmware's planned duration, before calling it a timeout
+
+
+class Clock(Protocol):
+    def now(self) -> float: ...
+
+    def advance(self, seconds: float) -> None: ...
+
+
+class Probe(Protocol):
+    """The simulated plant's true state, read in process."""
+
+    def tip_m(self) -> np.ndarray: ...
+
+    def joints_rad(self) -> np.ndarray: ...
+
+    def rest_rad(self) -> np.ndarray: ...  # where the servo horns would rest with no load
+
+    def pulses_us(self) -> np.ndarray: ...
+
+
+@dataclass
+class RunOptions:
+    progress: Callable[[int, int, str], None] | None = None  # (done, total, label)
+    realtime: bool = False
+
+
+class WallClock:
+    """A real device: real time."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def advance(self, seconds: float) -> None:
+        if seconds > 0:
+            time.sleep(seconds)
+
+
+class _Recorder:
+    """Time series for the plots: plant truth when there is a probe, telemetry otherwise."""
+
+    def __init__(self, arm: Any, probe: Probe | None) -> None:
+        self.arm = arm
+        self.probe = probe
+        self.series: dict[str, list] = {
+            "t_s": [], "plant_deg": [], "commanded_deg": [], "pulses_us": [], "tip_mm": [], "tip_error_mm": [],
+        }
+        self.target_m: np.ndarray | None = None
+        self.last_tm: Any = None
+        self.cycles: list[int] = []
+        self.overruns = 0
+        self.fw_link_errors = 0
+
+    def on_telemetry(self, tm: Any) -> None:
+        self.last_tm = tm
+        self.cycles.append(tm.cycles_per_tick)
+        self.overruns = max(self.overruns, tm.tick_overruns)
+        self.fw_link_errors = max(self.fw_link_errors, tm.link_errors)
+        if self.probe is None:  # real device: the telemetry IS the series
+            self._append(tm.time_s, np.asarray(tm.meas_rad), np.asarray(tm.pulses_us), np.asarray(tm.tip_m))
+
+    def sample(self, t: float) -> None:
+        if self.probe is None:
+            return
+        self._append(t, self.probe.joints_rad(), self.probe.pulses_us(), self.probe.tip_m())
+
+    def _append(self, t: float, q: np.ndarray, pulses: np.ndarray, tip: np.ndarray) -> None:
+        s = self.series
+        s["t_s"].append(round(t, 6))
+        s["plant_deg"].append([round(math.degrees(v), 5) for v in q])
+        cmd = self.last_tm.cmd_rad if self.last_tm is not None else q
+        s["commanded_deg"].append([round(math.degrees(v), 5) for v in cmd])
+        s["pulses_us"].append([int(p) for p in pulses])
+        s["tip_mm"].append([round(float(v) * 1000, 5) for v in tip])
+        err = None if self.target_m is None else float(np.linalg.norm(tip - self.target_m) * 1000)
+        s["tip_error_mm"].append(err)
+
+
+class MissionRunner:
+    def __init__(
+        self,
+        client: Any,
+        clock: Clock,
+        arm: Any,
+        probe: Probe | None = None,
+        options: RunOptions | None = None,
+    ) -> None:
+        self.client = client
+        self.clock = clock
+        self.arm = arm
+        self.probe = probe
+        self.options = options or RunOptions()
+        self.rec = _Recorder(arm, probe)
+
+    # -- time ----------------------------------------------------------------------------------
+    def advance(self, seconds: float) -> None:
+        """Let ``seconds`` pass, sampling the plant every poll period."""
+        end = self.clock.now() + seconds
+        while True:
+            left = end - self.clock.now()
+            if left <= 1e-9:
+                return
+            step = min(POLL_S, left)
+            self.clock.advance(step)
+            self.rec.sample(self.clock.now())
+
+    # -- the mission ---------------------------------------------------------------------------
+    def run(self, mission: Mission, report: DryRunReport) -> DryRunReport:
+        wall0 = time.monotonic()
+        t0 = self.clock.now()
+        unsubscribe = self.client.on_telemetry(self.rec.on_telemetry)
+        total = len(mission.actions)
+        try:
+            self._prepare(report)
+            index = 0
+            for n, action in enumerate(mission.actions, start=1):
+                if self.options.progress:
+                    self.options.progress(n - 1, total, action.label)
+                result = self._do(action, index + 1 if action.measure and action.kind in ("move", "joints") else 0)
+                if result is not None:
+                    index += 1
+                    report.waypoints.append(result)
+                    for f in result.faults:
+                        if f not in report.faults:
+                            report.faults.append(f)
+                    if result.status not in ("reached", "clamped"):
+                        report.stopped = True
+                        report.stop_reason = f"{result.label} (line {result.line}): {result.status}: {result.message}"
+                        break
+            if self.options.progress:
+                self.options.progress(total, total, "done")
+        finally:
+            unsubscribe()
+            report.sim_time_s = self.clock.now() - t0
+            report.wall_time_s = time.monotonic() - wall0
+        self._finish(report)
+        return report
+
+    def _prepare(self, report: DryRunReport) -> None:
+        info = self.client.info()
+        report.firmware = {"fw_version": info.fw_version_text, "arm_name": info.arm_name, "node_id": info.node_id,
+                           "layout_ok": info.layout_ok, "table_hash": info.table_hash}
+        st = self.client.status()
+        if st.state in ("FAULT", "ESTOP"):
+            self.client.reset_fault()
+        if st.state in ("IDLE", "FAULT", "ESTOP", "BOOT"):
+            self.client.arm()
+        self.rec.sample(self.clock.now())
+
+    def _send(self, action: Action) -> Any:
+        speed = action.options.speed_pct / 100.0
+        if action.kind == "move":
+            target = [v / 1000.0 for v in action.target_mm]
+            pitch = None if action.pitch_deg is None else math.radians(action.pitch_deg)
+            return self.client.move_to(target, pitch_rad=pitch, speed=speed,
+                                       allow_clamp=action.options.allow_clamp, linear=action.linear)
+        if action.kind == "joints":
+            return self.client.move_joints([math.radians(v) for v in action.joints_deg], speed=speed)
+        return self.client.home(speed=speed)
+
+    def _target_m(self, action: Action) -> np.ndarray | None:
+        if action.kind == "move":
+            return np.asarray(action.target_mm, dtype=float) / 1000.0
+        if action.kind == "joints":
+            return self.arm.fk(np.radians(action.joints_deg))
+        if action.kind == "home":
+            return self.arm.fk(self.arm.home_rad)
+        return None
+
+    def _do(self, action: Action, index: int) -> WaypointResult | None:
+        if action.kind == "dwell":
+            self.advance(action.options.dwell_s)
+            return None
+        target = self._target_m(action)
+        self.rec.target_m = target
+        before = self.client.status()
+        result = WaypointResult(
+            index=index, label=action.label, line=action.line, kind=action.kind, status="reached",
+            desired_mm=None if target is None else [round(float(v) * 1000, 4) for v in target],
+        )
+        result.paper_error_mm = paper_error_mm(tuple(action.target_mm)) if action.target_mm else None
+        t_cmd = self.clock.now()
+        try:
+            ack = self._send(action)
+        except ArmNack as nack:
+            return self._refused(action, result, nack) if index else self._raise_unmeasured(action, nack)
+        planned_s = max(0, ack.result) / 1000.0
+        try:
+            st = self._wait_motion(planned_s + MOTION_MARGIN_S)
+        except ArmTimeoutError as exc:
+            result.status, result.message = "timeout", str(exc)
+            return result if index else self._raise_unmeasured(action, exc)
+        if st.state in ("FAULT", "ESTOP"):
+            result.status = "fault"
+            result.faults = list(st.faults) or [st.last_fault]
+            result.message = f"firmware went to {st.state}"
+            self._measure(result, target, st)
+            return result if index else self._raise_unmeasured(action, ArmLinkError(result.message))
+        settle = self._settle(action.options.settle_timeout_s)
+        result.settle_time_s = round(self.clock.now() - t_cmd, 4) if settle else None
+        self.advance(action.options.dwell_s)
+        st = self.client.status()
+        result.clamps = st.clamps - before.clamps
+        if result.clamps and action.options.allow_clamp:
+            result.status = "clamped"
+            result.nearest_mm = [round(v * 1000, 3) for v in st.nearest_m]
+        if st.faults:
+            result.faults = list(st.faults)
+        if not settle:
+            result.message = f"servos still moving after settle_timeout_s = {action.options.settle_timeout_s:g} s"
+        if not index:
+            return None
+        self._measure(result, target, st)
+        return result
+
+    def _raise_unmeasured(self, action: Action, exc: Exception):
+        raise ArmLinkError(f"{action.label} (line {action.line}): {exc}") from exc
+
+    def _refused(self, action: Action, result: WaypointResult, nack: ArmNack) -> WaypointResult:
+        st = self.client.status()
+        result.status = "unreachable" if nack.error_name == "UNREACHABLE" else "refused"
+        result.faults = list(st.faults) or ([nack.error_name] if nack.error_name == "UNREACHABLE" else [])
+        result.message = str(nack)
+        if nack.error_name == "UNREACHABLE":
+            result.nearest_mm = [round(v * 1000, 3) for v in st.nearest_m]
+            if result.desired_mm is not None:
+                result.message += f"; nearest reachable point {math.dist(result.nearest_mm, result.desired_mm):.2f} mm away"
+        self._measure(result, None, st)
+        result.error_mm = None  # not reached: no settled error to average
+        return result
+
+    def _wait_motion(self, timeout_s: float) -> Any:
+        deadline = self.clock.now() + timeout_s
+        while True:
+            st = self.client.status()
+            if st.state != "MOVING" and st.state != "BOOT":
+                return st
+            if self.clock.now() >= deadline:
+                raise ArmTimeoutError(f"still {st.state} after {timeout_s:.1f} s")
+            self.advance(POLL_S)
+
+    def _tip_now(self) -> np.ndarray:
+        if self.probe is not None:
+            return np.asarray(self.probe.tip_m(), dtype=float)
+        tm = self.rec.last_tm
+        return self.arm.fk(np.asarray(tm.meas_rad)) if tm is not None else np.zeros(3)
+
+    def _settle(self, timeout_s: float) -> bool:
+        """Wait until the tip stays put (plant truth, or feedback on a real device)."""
+        deadline = self.clock.now() + timeout_s
+        anchor, anchor_t = self._tip_now(), self.clock.now()
+        tol = SETTLE_TOL_M if self.probe is not None else 50e-6  # feedback is noisy
+        while self.clock.now() < deadline:
+            self.advance(POLL_S)
+            tip = self._tip_now()
+            if np.linalg.norm(tip - anchor) > tol:
+                anchor, anchor_t = tip, self.clock.now()
+            elif self.clock.now() - anchor_t >= SETTLE_WINDOW_S:
+                return True
+        return False
+
+    def _measure(self, result: WaypointResult, target: np.ndarray | None, st: Any) -> None:
+        arm = self.arm
+        fb_q = np.asarray(st.joints_rad, dtype=float)
+        tm = self.rec.last_tm
+        if tm is not None:
+            fb_q = np.asarray(tm.meas_rad, dtype=float)
+        fb_tip = arm.fk(fb_q)
+        result.feedback_deg = [round(math.degrees(v), 4) for v in fb_q]
+        result.reached_feedback_mm = [round(float(v) * 1000, 4) for v in fb_tip]
+        cmd_q = np.asarray(tm.cmd_rad if tm is not None else st.joints_rad, dtype=float)
+        result.commanded_deg = [round(math.degrees(v), 4) for v in cmd_q]
+        if self.probe is not None:
+            pulses = np.asarray(self.probe.pulses_us())
+            plant_q = np.asarray(self.probe.joints_rad(), dtype=float)
+            rest_q = np.asarray(self.probe.rest_rad(), dtype=float)
+            tip = np.asarray(self.probe.tip_m(), dtype=float)
+            result.reached_plant_mm = [round(float(v) * 1000, 4) for v in tip]
+            result.plant_deg = [round(math.degrees(v), 4) for v in plant_q]
+        else:
+            pulses = np.asarray(tm.pulses_us if tm is not None else [0] * arm.dof)
+            tip = fb_tip
+            rest_q = plant_q = fb_q
+            result.error_source = "feedback"
+        result.pulses_us = [int(p) for p in pulses]
+        if target is None:
+            return
+        result.error_mm = round(float(np.linalg.norm(tip - target) * 1000), 6)
+        result.feedback_error_mm = round(float(np.linalg.norm(fb_tip - target) * 1000), 6)
+        if self.probe is not None:
+            b = budget_mod.decompose(
+                target, arm.fk(cmd_q), arm.fk(budget_mod.pulses_to_rad(arm, pulses)), arm.fk(rest_q), tip
+            )
+            result.budget = b.as_dict()
+            result._budget = b  # type: ignore[attr-defined]  # kept for the summary, not serialised
+            result.rounding_error_mm = round(budget_mod.rounding_error_mm(arm, cmd_q, target), 6)
+
+    def _finish(self, report: DryRunReport) -> None:
+        budgets = [w._budget for w in report.waypoints if getattr(w, "_budget", None) is not None]
+        report.budget_summary = budget_mod.summarise(budgets)
+        measured = [w for w in report.waypoints if w.rounding_error_mm is not None and w.budget]
+        if measured:
+            out = [float(np.linalg.norm(np.asarray(w.budget["parts_vec_mm"]["ik"]) + np.asarray(w.budget["parts_vec_mm"]["quantisation"]))) for w in measured]
+            report.snapping = {
+                "rounding_mean_mm": float(np.mean([w.rounding_error_mm for w in measured])),
+                "output_mean_mm": float(np.mean(out)),
+            }
+        cycles = self.rec.cycles
+        if cycles:
+            report.cycle_budget.update({"max_cycles": max(cycles), "mean_cycles": float(np.mean(cycles)),
+                                        "tick_overruns": self.rec.overruns})
+        stats = self.client.stats
+        report.link = {**stats, "retries": stats.get("retried", 0), "firmware_link_errors": self.rec.fw_link_errors}
+        report.series = self.rec.series

@@ -1,0 +1,82 @@
+"""The paper's Table 2, extended: one row per measured waypoint, then the totals."""
+
+from __future__ import annotations
+
+from hostlink.dryrun.budget import PARTS
+from hostlink.dryrun.model import DryRunReport
+
+
+def _xyz(v: list[float] | None) -> str:
+    return "—" if v is None else f"{v[0]:7.2f} {v[1]:7.2f} {v[2]:7.2f}"
+
+
+def _num(v: float | None, fmt: str = "{:.3f}") -> str:
+    return "—" if v is None else fmt.format(v)
+
+
+def format_table(report: DryRunReport) -> str:
+    head = (
+        f"{'#':>2} {'label':<10} {'desired x y z (mm)':>23}  {'reached (plant)':>23}  "
+        f"{'reached (feedback)':>23}  {'err mm':>7} {'fb err':>7} {'paper':>6} {'settle s':>8} "
+        f"{'clamps':>6}  status / faults"
+    )
+    lines = [
+        f"armctl dryrun: mission {report.mission} ({report.mission_source}) over {report.transport}"
+        f" [{report.url}]{' lock-step' if report.lockstep else ''}",
+        f"arm {report.arm}, plant {report.plant or 'real device'}, servo {report.servo or '-'}, seed {report.seed}"
+        f"{', DRY RUN (no PWM)' if report.dry_run else ''}",
+        "",
+        head,
+        "-" * len(head),
+    ]
+    for w in report.waypoints:
+        status = w.status + (f" ({', '.join(w.faults)})" if w.faults else "")
+        if w.nearest_mm is not None:
+            status += f" nearest {_xyz(w.nearest_mm).strip()}"
+        lines.append(
+            f"{w.index:>2} {w.label[:10]:<10} {_xyz(w.desired_mm):>23}  {_xyz(w.reached_plant_mm):>23}  "
+            f"{_xyz(w.reached_feedback_mm):>23}  {_num(w.error_mm):>7} {_num(w.feedback_error_mm):>7} "
+            f"{_num(w.paper_error_mm, '{:.2f}'):>6} {_num(w.settle_time_s):>8} {w.clamps:>6}  {status}"
+        )
+    lines.append("-" * len(head))
+    lines.extend(format_totals(report))
+    return "\n".join(lines)
+
+
+def format_totals(report: DryRunReport) -> list[str]:
+    reached = sum(w.status in ("reached", "clamped") for w in report.waypoints)
+    out = [
+        f"reached {reached}/{len(report.waypoints)}   mean error {_num(report.mean_error_mm)} mm   "
+        f"max error {_num(report.max_error_mm)} mm   faults: {', '.join(report.faults) or 'none'}",
+        f"time: {report.sim_time_s:.2f} s simulated, {report.wall_time_s:.2f} s wall",
+    ]
+    cb = report.cycle_budget
+    if cb:
+        out.append(
+            f"cycle budget: {_num(cb.get('max_pct'), '{:.1f}')}% max, {_num(cb.get('mean_pct'), '{:.1f}')}% mean of "
+            f"{cb.get('budget_cycles', '?')} cycles/tick; tick overruns {cb.get('tick_overruns', 0)}"
+        )
+    link = report.link
+    if link:
+        out.append(
+            f"link: {link.get('tx_packets', 0)} packets out, {link.get('rx_packets', 0)} in, "
+            f"host decode errors {link.get('decode_errors', 0)}, firmware link errors {link.get('firmware_link_errors', 0)}, "
+            f"retries {link.get('retries', 0)}"
+        )
+    bs = report.budget_summary
+    if bs.get("waypoints"):
+        parts = "  ".join(f"{n} {bs['mean_parts_mm'][n]:.3f}" for n in PARTS)
+        out.append(
+            f"error budget (mean |part| mm): {parts}   total {bs['mean_total_mm']:.3f}"
+            f"   (vector sum matches measured to {bs['max_residual_mm']:.1e} mm)"
+        )
+    snap = report.snapping
+    if snap.get("rounding_mean_mm") is not None:
+        out.append(
+            f"servo floor: plain 1 us rounding of the firmware's joints {snap['rounding_mean_mm']:.3f} mm mean; "
+            f"pulses actually output {snap['output_mean_mm']:.3f} mm mean"
+            f" (snapping {'on' if snap.get('snapping') else 'off'})"
+        )
+    if report.stopped:
+        out.append(f"STOPPED: {report.stop_reason}")
+    return out
