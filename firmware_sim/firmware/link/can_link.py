@@ -13,7 +13,7 @@ from firmware_sim.generated import protocol_defs as P
 
 ERROR_KEYS = ("bad_length", "unknown_id", "bad_segment", "timeout", "overflow",
               "orphan_signature")
-N_SLOTS = 4  # concurrent segmented transfers being reassembled
+N_SLOTS = 4  # concurrent segmented transfers being reassembled (oldest evicted when full)
 MAX_RX_PER_POLL = 64  # CAN frames read per poll: bounds the work of one tick
 SEG_LAST = 0x80
 SEG_INDEX_MASK = 0x3F
@@ -148,8 +148,10 @@ class CanLink:
             else:
                 slot = self._free_slot()
                 if slot is None:
+                    # all slots busy (a flood of partial transfers): evict the oldest so a
+                    # new transfer always gets through; the evicted one is counted as lost
                     c["overflow"] += 1
-                    return None
+                    slot = self._oldest_slot()
             slot.active = True
             slot.arb = arb
             slot.seq = seq
@@ -180,6 +182,13 @@ class CanLink:
             if not s.active:
                 return s
         return None
+
+    def _oldest_slot(self):
+        best = self._slots[0]
+        for s in self._slots:
+            if s.started_ms < best.started_ms:
+                best = s
+        return best
 
     def _expire(self) -> None:
         now = self.now_ms
