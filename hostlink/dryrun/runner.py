@@ -292,6 +292,15 @@ class MissionRunner:
                 return True
         return False
 
+    def _commanded(self, tm: Any, st: Any) -> np.ndarray:
+        """The firmware's solved joints: from the MCU in process, else the last telemetry."""
+        get = getattr(self.probe, "commanded_rad", None)
+        if get is not None:
+            q = get()
+            if q is not None:
+                return np.asarray(q, dtype=float)
+        return np.asarray(tm.cmd_rad if tm is not None else st.joints_rad, dtype=float)
+
     def _measure(self, result: WaypointResult, target: np.ndarray | None, st: Any) -> None:
         arm = self.arm
         fb_q = np.asarray(st.joints_rad, dtype=float)
@@ -301,7 +310,7 @@ class MissionRunner:
         fb_tip = arm.fk(fb_q)
         result.feedback_deg = [round(math.degrees(v), 4) for v in fb_q]
         result.reached_feedback_mm = [round(float(v) * 1000, 4) for v in fb_tip]
-        cmd_q = np.asarray(tm.cmd_rad if tm is not None else st.joints_rad, dtype=float)
+        cmd_q = self._commanded(tm, st)
         result.commanded_deg = [round(math.degrees(v), 4) for v in cmd_q]
         if self.probe is not None:
             pulses = np.asarray(self.probe.pulses_us())
