@@ -1,0 +1,57 @@
+"""Integer primitives with the semantics of C on a 32-bit MCU (int32_t / int64_t).
+
+Every helper here has a line-for-line twin in the generated C (``ik_net/c_twin``), so the
+Python firmware and the compiled C agree bit for bit:
+
+- ``div_trunc``: C99 division truncates toward zero; Python's ``//`` floors. Only this
+  helper divides, and only non-negative operands reach ``//``.
+- ``round_shift``: round-to-nearest (half up) arithmetic right shift, ``(x + 2^(s-1)) >> s``.
+  C99 leaves ``>>`` of a negative signed value implementation-defined; GCC, Clang and
+  arm-none-eabi-gcc define it as arithmetic (sign-extending), which is what Python's ``>>``
+  does on ints.
+- ``sat16`` / ``sat32``: saturation to int16 / int32, as CMSIS ``__SSAT``.
+
+Callers keep every intermediate inside int64 (the exporter and tests check the ranges).
+"""
+
+from __future__ import annotations
+
+INT16_MIN = -32768
+INT16_MAX = 32767
+INT32_MIN = -2147483648
+INT32_MAX = 2147483647
+UINT32_MASK = 0xFFFFFFFF
+
+
+def sat(x: int, lo: int, hi: int) -> int:
+    if x < lo:
+        return lo
+    if x > hi:
+        return hi
+    return x
+
+
+def sat16(x: int) -> int:
+    return sat(x, INT16_MIN, INT16_MAX)
+
+
+def sat32(x: int) -> int:
+    return sat(x, INT32_MIN, INT32_MAX)
+
+
+def div_trunc(num: int, den: int) -> int:
+    """C99 ``num / den`` on signed integers: the quotient truncated toward zero (den != 0)."""
+    q = (num if num >= 0 else -num) // (den if den >= 0 else -den)
+    return q if (num >= 0) == (den >= 0) else -q
+
+
+def round_shift(x: int, shift: int) -> int:
+    """``x / 2^shift`` rounded to nearest, ties up (shift >= 0): ``(x + 2^(shift-1)) >> shift``."""
+    if shift <= 0:
+        return x
+    return (x + (1 << (shift - 1))) >> shift
+
+
+def mul_q30_round(a: int, b_q30: int) -> int:
+    """``a * b`` with b in Q30 (1.0 = 2^30), rounded to nearest: int32 x int32 -> int64 -> >> 30."""
+    return (a * b_q30 + (1 << 29)) >> 30

@@ -1,0 +1,143 @@
+"""Operation counts of the firmware IK and an estimate of Cortex-M4 cycles, flash and RAM.
+
+Each kernel of the firmware (firmware_sim/firmware/ik, and its C twin) is counted by hand
+from its code: multiplies (32 x 32 -> 32 or -> 64, one instruction on the M4), MACs (16 x 16
++ 64, SMLALD-class), table look-ups (two loads + address arithmetic), divides (SDIV for 32
+bits; a 64-bit divide is a libgcc ``__aeabi_ldivmod`` call), branches, and plain ALU
+operations (add, shift, compare, saturate, move). The per-operation costs below are
+Cortex-M4 figures (ARM DDI 0439B, "Cortex-M4 instruction timings"), rounded up:
+
+====================  ======  ==================================================
+operation             cycles  why
+====================  ======  ==================================================
+alu                   1       ADD/SUB/LSL/ASR/CMP/SSAT/MOV, single cycle
+mul                   1       MUL, SMULL, SMLAL (32x32->64 is single cycle on M4)
+mul64                 3       64 x 64 -> 64 (two MLA + UMULL) where an operand exceeds 32 bits
+mac                   2       s16 x s16 + s64 (SMLALD does two per cycle; the two LDRs
+                              that feed it dominate: 2 cycles per MAC is conservative)
+lookup                4       two LDRs (2 + 1 pipelined) and the index arithmetic
+div32                 12      SDIV worst case (2..12)
+div64                 100     __aeabi_ldivmod, 64/64 bits in software (typically 40..140)
+branch                3       taken branch refills the 3-stage pipeline (1 + P, P = 1..3)
+call                  6       BL + push/pop of callee-saved registers
+load                  2       a table constant or a stacked variable
+====================  ======  ==================================================
+
+Per-solve totals come from these counts and the path the solver took (steps, solves):
+``cycles = BASE + NETWORK + (steps + 1) * FK + steps * STEP + solves * SOLVE`` (the firmware
+solver reports exactly this for every solve).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+CYCLES_PER_OP: dict[str, int] = {
+    "alu": 1,
+    "mul": 1,
+    "mul64": 3,
+    "mac": 2,
+    "lookup": 4,
+    "div32": 12,
+    "div64": 100,
+    "branch": 3,
+    "call": 6,
+    "load": 2,
+}
+
+
+def cycles(ops: Counter) -> int:
+    return int(sum(CYCLES_PER_OP[k] * v for k, v in ops.items()))
+
+
+def tanh_ops() -> Counter:
+    # sat (2 cmp), abs (cmp + neg), idx shift, end check, 2 loads, sub, mask, mul, round shift
+    # (add + shift), add, conditional negate
+    return Counter(alu=10, branch=3, lookup=1, mul=1)
+
+
+def neuron_ops(n_in: int) -> Counter:
+    # bias load + shift into the accumulator, n_in MACs, 64-bit round shift, sat32, tanh, store
+    return Counter(mac=n_in, load=2, alu=8, branch=1) + tanh_ops()
+
+
+def network_ops(layer_sizes: tuple[int, ...]) -> Counter:
+    ops = Counter()
+    # input: 3 x (sub, SMULL, 64-bit round shift, sat16)
+    ops += Counter(mul=3, alu=3 * 6, load=6)
+    for n_in, n_out in zip(layer_sizes[:-1], layer_sizes[1:], strict=True):
+        for _ in range(n_out):
+            ops += neuron_ops(n_in)
+        ops += Counter(call=1, branch=n_out)  # layer call, loop back-edges
+    # head: (t + 32768) * range, round shift, add lower
+    ops += Counter(mul=layer_sizes[-1], alu=4 * layer_sizes[-1], load=2 * layer_sizes[-1])
+    return ops
+
+
+def sincos_ops() -> Counter:
+    # mdeg -> BAM (SMULL + round shift), quadrant logic, interpolation: for sin and cos
+    one = Counter(alu=9, branch=2, lookup=1, mul=1)
+    return Counter(mul=1, alu=3) + one + one
+
+
+def fk_ops() -> Counter:
+    ops = Counter()
+    for _ in range(4):  # yaw and three cumulative pitch angles
+        ops += sincos_ops()
+    ops += Counter(alu=6)  # cumulative angles
+    ops += Counter(mul=6)  # a_k cos, a_k sin (um x Q30 -> int64)
+    ops += Counter(alu=2 * 10)  # 64-bit sums of r and h
+    ops += Counter(mul64=2, alu=3 * 4)  # r_q8 x cos/sin yaw, round shifts, z
+    ops += Counter(call=1)
+    return ops
+
+
+def step_ops() -> Counter:
+    """One refinement step outside the 2 x 2 solves: error, rotation, yaw step, Jacobian,
+    limit checks, clamping."""
+    ops = Counter(alu=3 * 2)  # error components (64-bit subtract)
+    ops += Counter(mul=4, alu=2 * 4 + 6, branch=3)  # rotate into (r, t), round shifts, clamps
+    ops += Counter(mul64=2, div64=1, alu=6, branch=2)  # yaw DLS and clamp
+    ops += Counter(alu=6 * 2 + 6 * 4)  # suffix sums and round shifts of the Jacobian
+    ops += Counter(alu=4 * 3, branch=4 * 2)  # apply steps, clamp to limits
+    ops += Counter(call=1, branch=2)  # loop control, stop test (3 squares + compare)
+    ops += Counter(mul=3, alu=4)
+    return ops
+
+
+def solve_ops() -> Counter:
+    """One 2 x 2 damped least-squares solve over (up to) 3 columns, plus its freeze check."""
+    ops = Counter(mul=9, alu=9)  # J J^T (3 columns x 3 entries, int64 accumulate)
+    ops += Counter(mul64=2, alu=4)  # det (products of values up to 2^30: SMULL)
+    ops += Counter(mul64=4, alu=4)  # adj(A) e
+    ops += Counter(div64=2, branch=1)  # y0, y1
+    ops += Counter(mul64=6, alu=3 * 6, mul=3, branch=3 * 2)  # J^T y, sat, rad->mdeg, clamp
+    ops += Counter(alu=3 * 4, branch=3 * 2)  # freeze test per column
+    return ops
+
+
+def base_ops() -> Counter:
+    return Counter(call=2, alu=12, branch=6, load=8)  # entry, target saturation, status flags
+
+
+@dataclass(frozen=True)
+class CycleConstants:
+    base: int
+    network: int
+    fk: int
+    step: int
+    solve: int
+
+    def solve_cycles(self, steps: int, solves: int) -> int:
+        return self.base + self.network + (steps + 1) * self.fk + steps * self.step + solves * self.solve
+
+
+def cycle_constants(layer_sizes: tuple[int, ...]) -> CycleConstants:
+    return CycleConstants(
+        base=cycles(base_ops()),
+        network=cycles(network_ops(layer_sizes)),
+        fk=cycles(fk_ops()),
+        step=cycles(step_ops()),
+        solve=cycles(solve_ops()),
+    )

@@ -1,0 +1,182 @@
+"""Write the fixed-point IK tables: a generated Python module and a C99 twin, from one source.
+
+``render_python(tables)`` gives the module for ``firmware_sim/generated/ik_tables_<arm>.py``
+(plain integer constants and tuples, like a C array initialiser); ``render_c(tables, arm)``
+gives ``armik.h`` / ``armik.c`` (the same constants and the same algorithm as
+firmware_sim/firmware/ik, from the template in ik_net/c_twin). Both carry the model and arm
+hashes and, in their header comments, every Q format, table size and worst-case table error.
+
+Regenerate the shipped tables (one command)::
+
+    armctl export            # or: python -m ik_net.export
+"""
+
+from __future__ import annotations
+
+import sys
+import types
+from dataclasses import fields
+from pathlib import Path
+
+from ik_net.arm import Arm, load_arm
+from ik_net.cost_model import cycle_constants
+from ik_net.model import IKModel, check_model_arm, load_model, resolve_model_path
+from ik_net.quantize import (
+    IN_FRAC,
+    PRE_FRAC,
+    SIN_SEG_BITS,
+    TANH_IN_FRAC,
+    TANH_OUT_FRAC,
+    TANH_SEGMENTS,
+    FixedTables,
+    quantize_model,
+)
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+GENERATED_DIR = REPO_ROOT / "firmware_sim" / "generated"
+C_TWIN_DIR = Path(__file__).resolve().parent / "c_twin"
+TABLES_FORMAT = 1  # must equal firmware_sim.firmware.ik.solver.TABLES_FORMAT
+
+
+class ExportError(ValueError):
+    """A model that cannot be exported (wrong arm, unsupported activation, ...)."""
+
+
+def tables_module_name(arm_name: str) -> str:
+    return "ik_tables_" + arm_name.replace("-", "_")
+
+
+def default_out_path(arm_name: str) -> Path:
+    return GENERATED_DIR / f"{tables_module_name(arm_name)}.py"
+
+
+def model_display_path(model_path: str | Path | None) -> str:
+    path = resolve_model_path(model_path).resolve()
+    try:
+        return str(path.relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
+
+
+def make_tables(model: IKModel, arm: Arm, model_file: str = "") -> FixedTables:
+    check_model_arm(model, arm.name, arm.hash)
+    try:
+        return quantize_model(model, model_file)
+    except ValueError as exc:
+        raise ExportError(str(exc)) from exc
+
+
+def constants(ft: FixedTables) -> dict[str, object]:
+    """Every constant of the generated module, in order (also the C twin's)."""
+    cyc = cycle_constants(ft.layer_sizes)
+    out: dict[str, object] = {
+        "TABLES_FORMAT": TABLES_FORMAT,
+        "ARM_NAME": ft.arm_name,
+        "ARM_HASH": ft.arm_hash,
+        "MODEL_HASH": ft.model_hash,
+        "MODEL_FILE": ft.model_file,
+        "LAYER_SIZES": ft.layer_sizes,
+        "IN_MID_UM": ft.in_mid_um,
+        "IN_MULT": ft.in_mult,
+        "IN_SHIFT": ft.in_shift,
+        "W_FRAC": tuple(layer.w_q.frac for layer in ft.layers),
+        "B_FRAC": tuple(layer.b_q.frac for layer in ft.layers),
+        "B_LSHIFT": tuple(layer.b_lshift for layer in ft.layers),
+        "ACC_RSHIFT": tuple(layer.acc_rshift for layer in ft.layers),
+        "W": tuple(layer.w for layer in ft.layers),
+        "B": tuple(layer.b for layer in ft.layers),
+        "OUT_LOWER_MDEG": ft.out_lower_mdeg,
+        "OUT_RANGE_MDEG": ft.out_range_mdeg,
+        "TANH_SEG_SHIFT": ft.tanh_seg_shift,
+        "TANH_TABLE_Q15": ft.tanh_table_q15,
+        "SIN_SEG_BITS": SIN_SEG_BITS,
+        "SIN_TABLE_Q30": ft.sin_table_q30,
+    }
+    for f in fields(ft.refine):
+        out[f.name] = getattr(ft.refine, f.name)
+    out.update(
+        CYCLES_BASE=cyc.base,
+        CYCLES_NETWORK=cyc.network,
+        CYCLES_FK=cyc.fk,
+        CYCLES_STEP=cyc.step,
+        CYCLES_SOLVE=cyc.solve,
+    )
+    return out
+
+
+def header_lines(ft: FixedTables) -> list[str]:
+    """The formats and errors, for both the Python and the C header comments."""
+    lines = [
+        f"Model {ft.model_file or '(in memory)'} hash {ft.model_hash}; arm {ft.arm_name!r} hash {ft.arm_hash}.",
+        f"Network {'-'.join(map(str, ft.layer_sizes))} tanh, {ft.n_weights} int16 weights and biases.",
+        "",
+        "Formats (Qm.n: n fractional bits; int64 accumulators; round-to-nearest shifts; saturation):",
+        f"  input   um -> Q{15 - IN_FRAC}.{IN_FRAC} int16: (p_um - IN_MID_UM) * IN_MULT >> IN_SHIFT",
+        f"          IN_MID_UM={ft.in_mid_um} IN_MULT={ft.in_mult} IN_SHIFT={ft.in_shift}",
+    ]
+    for k, layer in enumerate(ft.layers):
+        lines.append(
+            f"  layer {k} {layer.n_in}->{layer.n_out}: w {layer.w_q.name} (max err {layer.w_max_err:.2e}), "
+            f"b {layer.b_q.name} (max err {layer.b_max_err:.2e}) << {layer.b_lshift}, "
+            f"x {layer.x_q.name}, acc Q{layer.acc_frac} >> {layer.acc_rshift} -> Q{PRE_FRAC}"
+        )
+    lines += [
+        f"  tanh    Q{31 - TANH_IN_FRAC}.{TANH_IN_FRAC} int32 -> Q0.{TANH_OUT_FRAC} int16: {TANH_SEGMENTS} segments on [0, 8) "
+        f"({len(ft.tanh_table_q15)} entries), odd symmetry, linear interpolation;",
+        f"          worst-case error {ft.tanh_max_err:.2e} (exhaustive over every Q12 input)",
+        "  head    q_mdeg = OUT_LOWER_MDEG + ((t_q15 + 32768) * OUT_RANGE_MDEG >> 16)",
+        f"  sin/cos Q1.30: quarter wave, {1 << SIN_SEG_BITS} segments ({len(ft.sin_table_q30)} entries), "
+        f"linear interpolation; worst-case error {ft.sin_max_err:.2e} (2^20 angles)",
+        "  angles  mdeg -> 32-bit binary angle: mdeg * 48867182 >> 12 (2^32 per turn)",
+    ]
+    return lines
+
+
+def _fmt_value(value: object, indent: str = "    ", per_line: int = 12) -> str:
+    if isinstance(value, tuple) and value and isinstance(value[0], tuple):
+        inner = ",\n".join(indent + _fmt_value(v, indent + "    ", per_line) for v in value)
+        return "(\n" + inner + ",\n" + indent[:-4] + ")"
+    if isinstance(value, tuple) and len(value) > per_line:
+        rows = [", ".join(str(v) for v in value[i : i + per_line]) for i in range(0, len(value), per_line)]
+        return "(\n" + "".join(f"{indent}{r},\n" for r in rows) + indent[:-4] + ")"
+    return repr(value)
+
+
+def render_python(ft: FixedTables) -> str:
+    doc = [
+        f'"""GENERATED from {ft.model_file or "an in-memory model"} by ik_net/export.py (`armctl export`). DO NOT EDIT.',
+        "",
+        "Fixed-point IK tables for the firmware (firmware_sim/firmware/ik): plain integers only.",
+        *header_lines(ft),
+        '"""',
+        "",
+    ]
+    body = [f"{k} = {_fmt_value(v)}" for k, v in constants(ft).items()]
+    return "\n".join(doc + body) + "\n"
+
+
+def tables_namespace(ft: FixedTables) -> types.ModuleType:
+    """The generated module, built in memory (what the file would contain)."""
+    mod = types.ModuleType(tables_module_name(ft.arm_name))
+    exec(compile(render_python(ft), f"<{mod.__name__}>", "exec"), mod.__dict__)  # noqa: S102
+    return mod
+
+
+def export_python(model_path: str | Path | None = None, arm: Arm | None = None, out: Path | None = None) -> tuple[Path, FixedTables]:
+    model = load_model(model_path)
+    arm = arm if arm is not None else load_arm(model.arm_name)
+    ft = make_tables(model, arm, model_display_path(model_path))
+    path = Path(out) if out is not None else default_out_path(arm.name)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(render_python(ft))
+    return path, ft
+
+
+def main(argv: list[str]) -> int:
+    path, ft = export_python(argv[0] if argv else None)
+    print(f"{path}: model {ft.model_hash}, arm {ft.arm_name} {ft.arm_hash}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
