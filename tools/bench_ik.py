@@ -580,6 +580,11 @@ ENGINES: list[Callable[..., Engine]] = [
 ]
 
 
+def engine_names() -> list[str]:
+    """Names for `armctl bench --engines` (the factories below, without `engine_`)."""
+    return [f.__name__.removeprefix("engine_") for f in ENGINES]
+
+
 # -- measuring -----------------------------------------------------------------------------------
 
 
@@ -662,6 +667,9 @@ def run_ik_bench(cfg: IkConfig, res: Results, only: set[str] | None = None) -> N
     res.put("ik.targets_n", len(targets))
     engines: dict[str, Engine] = {}
     raws: dict[str, dict] = {}
+    known = engine_names()
+    if only and not only <= set(known):
+        raise ValueError(f"unknown IK engine {', '.join(sorted(only - set(known)))} (known: {', '.join(known)})")
     for factory in ENGINES:
         name = factory.__name__.removeprefix("engine_")
         if only and name not in only:
@@ -737,7 +745,7 @@ def run_firmware_cost(arm_name: str, n: int, core_hz: int, tick_hz: int, res: Re
     tick = float(cycles.max()) + overhead
     res.put("firmware.tick_worst_cycles", tick)
     res.put("firmware.tick_share_pct", 100.0 * tick * tick_hz / core_hz)
-    res.put("firmware.solve_mean_us_at_core", float(cycles.mean()) * 1e6 / core_hz)
+    res.put("firmware.solve_mean_at_core_us", float(cycles.mean()) * 1e6 / core_hz)
     res.notes["firmware"] = f"Cortex-M4 at {core_hz / 1e6:g} MHz, {tick_hz} Hz tick, worst solve + tick overhead"
 
 

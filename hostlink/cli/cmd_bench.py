@@ -57,7 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--only", metavar="LIST", help=f"comma-separated sections: {','.join(SECTIONS)} (default: all)")
     p.add_argument("--n", type=int, metavar="N", help="IK targets (default 10000; --quick 300)")
     p.add_argument("--repeats", type=int, metavar="R", help="repeats per figure (default 5; --quick 3)")
-    p.add_argument("--engines", metavar="LIST", help="IK engines to run (names as in the JSON keys, e.g. c_twin,rtb)")
+    p.add_argument("--engines", metavar="LIST",
+                   help="IK engines to run, comma-separated (e.g. analytic,numpy_dls,ann_numpy,c_twin,rtb,ikpy_dogbox; "
+                        "an unknown name lists them all)")
     p.set_defaults(func=cmd_bench)
 
 
@@ -93,6 +95,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
         load_arm(args.arm)
     except ArmConfigError as exc:
         raise CliError(str(exc)) from exc
+    if args.engines:
+        from tools.bench_ik import engine_names
+
+        unknown = sorted({e.strip() for e in args.engines.split(",") if e.strip()} - set(engine_names()))
+        if unknown:
+            raise CliError(f"--engines: unknown IK engine {', '.join(unknown)} (known: {', '.join(engine_names())})")
     res = Results()
     t_start = time.perf_counter()
     load_before = _loadavg()
@@ -153,7 +161,7 @@ def run_ik(res, ctx: dict) -> None:
         max_per_target_batchable=100 if ctx["quick"] else 2_000,
         quick=ctx["quick"],
     )
-    only = {e.strip() for e in args.engines.split(",")} if args.engines else None
+    only = {e.strip() for e in args.engines.split(",") if e.strip()} if args.engines else None
     run_ik_bench(cfg, res, only)
 
 
