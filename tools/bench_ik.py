@@ -361,14 +361,14 @@ def engine_firmware_py(arm, cfg: IkConfig) -> Engine:
 
 def engine_fixed_vec(arm, cfg: IkConfig) -> Engine:
     try:
-        from ik_net import fixed_vec
+        from ik_net.fixed_vec import VecSolver
     except ImportError as exc:
         raise Skip(f"ik_net.fixed_vec not landed: {exc}") from exc
-    solve_um = _find_callable(fixed_vec, ("solve_firmware_um", "solve_um", "solve_firmware", "solve"))
+    fw = _firmware_solver(arm)  # the same generated tables and arm constants
+    vec = VecSolver(fw.tables, fw.arm)
 
     def run(t_um: np.ndarray) -> np.ndarray:
-        out = solve_um(t_um)
-        return np.asarray(out[0] if isinstance(out, tuple) else out)
+        return vec.solve(t_um)[1]
 
     return Engine(
         "fixed_vec",
@@ -381,7 +381,7 @@ def engine_fixed_vec(arm, cfg: IkConfig) -> Engine:
         batch_decode=mdeg_to_rad,
         bits=lambda out: np.asarray(out, dtype=np.int64),
         max_per_target=5_000,
-        note="ik_net.fixed_vec",
+        note="ik_net.fixed_vec.VecSolver",
     )
 
 
