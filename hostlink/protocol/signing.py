@@ -62,11 +62,14 @@ class Signer:
         self._clock = clock
         self._last = -1
         self._lock = threading.Lock()
+        self._fixed: int | None = None  # set by pinned(): every frame gets this timestamp
 
     def __repr__(self) -> str:
         return f"Signer(key=<hidden>, link_id={self.link_id})"
 
     def next_timestamp(self) -> int:
+        if self._fixed is not None:
+            return self._fixed
         with self._lock:
             ts = max(int(self._clock()), self._last + 1)
             if ts > TIMESTAMP_MAX:
@@ -79,6 +82,17 @@ class Signer:
         ts = self.next_timestamp() if timestamp is None else timestamp
         prefix = block_prefix(self.link_id, ts)
         return prefix + signature(self._key, head + prefix)
+
+    def pinned(self, timestamp: int | None = None) -> Signer:
+        """A signer that always uses one timestamp (default: the next one): use it for every
+        retransmission of one command, so a retry is the identical frame and the firmware's
+        duplicate cache answers it instead of executing it again (docs/PROTOCOL.md 4.3)."""
+        ts = self.next_timestamp() if timestamp is None else timestamp
+        if not 0 <= ts <= TIMESTAMP_MAX:
+            raise ProtocolError(f"timestamp {ts} does not fit 48 bits")
+        fixed = Signer(self._key, self.link_id)
+        fixed._fixed = ts
+        return fixed
 
     def verify(self, head: bytes, block: bytes) -> bool:
         """Check a block made with this key (tests and tools; the firmware has its own)."""

@@ -146,6 +146,17 @@ def test_signed_serial_frame():
     assert not Signer(bytes(32)).verify(body[:4], body[4:17])
 
 
+def test_pinned_signer_repeats_the_identical_frame():
+    sg = Signer(KEY, link_id=1, clock=lambda: 500)
+    pinned = sg.pinned()
+    a = encode_serial(Packet("STOP", 9, 1, {}), signer=pinned)
+    b = encode_serial(Packet("STOP", 9, 1, {}), signer=pinned)
+    assert a == b  # a retry is byte-identical
+    assert SerialDecoder().feed(a)[0].timestamp == 500
+    c = encode_serial(Packet("STOP", 9, 1, {}), signer=sg)
+    assert SerialDecoder().feed(c)[0].timestamp == 501  # the parent moved past it
+
+
 def test_signer_hides_key_and_key_files(tmp_path):
     sg = Signer(KEY)
     assert KEY.hex() not in repr(sg) and "hidden" in repr(sg)
