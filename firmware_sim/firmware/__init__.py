@@ -1,0 +1,1 @@
+"""The firmware: `app` (integer application over the HAL), `link` (framing), `ik` (solver)."""

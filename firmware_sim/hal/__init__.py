@@ -1,0 +1,1 @@
+"""Hardware abstraction: `interfaces` (what the firmware sees) and the simulated board."""

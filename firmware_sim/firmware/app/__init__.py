@@ -1,0 +1,1 @@
+"""The firmware application: integer only, written against `firmware_sim.hal.interfaces`."""

@@ -1,0 +1,198 @@
+"""Persistent configuration: the parameter table in RAM and its CRC-protected flash record.
+
+Parameters follow the protocol schema (PARAM_TABLE in the generated protocol tables): one
+flat list of integers, per-joint ones at base id + joint. The flash holds two slots (one
+page each) written alternately, each record stamped with a sequence counter:
+
+    word 0  magic 0x434D5241 ("ARMC")
+    word 1  sequence (u32; the newer of two valid records wins, serial-number arithmetic)
+    word 2  format version (low 16 bits) | payload words (high 16 bits)
+    word 3… payload: the parameters (two's complement), key_set, the 8 words of the key
+    word n  CRC-32 of words 0..n-1 (little-endian bytes)
+    word n+1 commit marker 0x00000000
+
+A save erases the *older* slot and programs it front to back, so a power cut at any byte
+leaves the other slot untouched. On boot a record whose CRC matches is valid; one whose CRC
+fails although its commit marker is fully programmed is *corrupt* (bit rot: FLASH_CRC
+fault); anything else is a torn or empty slot and is ignored without a fault.
+"""
+
+from firmware_sim.firmware.app.intmath import crc32
+from firmware_sim.generated import protocol_defs as P
+
+MAGIC = 0x434D5241
+FORMAT_VERSION = 1
+KEY_BYTES = 32
+BLANK_WORD = 0xFFFFFFFF
+
+# Factory defaults for the scalar parameters (the arm module gives the per-joint ones).
+DEFAULT_TELEMETRY_HZ = 10
+DEFAULT_HEARTBEAT_TIMEOUT_MS = 2000
+DEFAULT_FOLLOWING_ERROR_MDEG = 10000
+
+LOAD_EMPTY = 0  # no record: factory defaults, no fault
+LOAD_OK = 1
+LOAD_CORRUPT = 2  # a committed record failed its CRC (the other slot, if valid, was used)
+
+
+def _param_index() -> tuple[dict, int]:
+    index = {}
+    n = 0
+    for base, count, lo, hi in P.PARAM_TABLE:
+        for j in range(count):
+            index[base + j] = (n, lo, hi)
+            n += 1
+    return index, n
+
+
+PARAM_INDEX, N_PARAMS = _param_index()
+I_NODE_ID = PARAM_INDEX[P.PARAM_NODE_ID][0]
+I_TELEMETRY_HZ = PARAM_INDEX[P.PARAM_TELEMETRY_HZ][0]
+I_HEARTBEAT_TIMEOUT_MS = PARAM_INDEX[P.PARAM_HEARTBEAT_TIMEOUT_MS][0]
+I_FOLLOWING_ERROR_MDEG = PARAM_INDEX[P.PARAM_FOLLOWING_ERROR_MDEG][0]
+I_DRY_RUN = PARAM_INDEX[P.PARAM_DRY_RUN][0]
+I_LOWER = PARAM_INDEX[P.PARAM_LOWER_MDEG][0]
+I_UPPER = PARAM_INDEX[P.PARAM_UPPER_MDEG][0]
+I_PULSE_LOWER = PARAM_INDEX[P.PARAM_PULSE_AT_LOWER_US][0]
+I_PULSE_UPPER = PARAM_INDEX[P.PARAM_PULSE_AT_UPPER_US][0]
+I_SPEED = PARAM_INDEX[P.PARAM_MAX_SPEED_MDEG_S][0]
+I_ACCEL = PARAM_INDEX[P.PARAM_MAX_ACCEL_MDEG_S2][0]
+N_JOINTS = P.N_JOINTS
+# Parameters a running arm must not change under its own feet (calibration and limits).
+MOTION_PARAMS = frozenset(
+    range(I_LOWER, I_LOWER + N_JOINTS)).union(
+    range(I_UPPER, I_UPPER + N_JOINTS)).union(
+    range(I_PULSE_LOWER, I_PULSE_LOWER + N_JOINTS)).union(
+    range(I_PULSE_UPPER, I_PULSE_UPPER + N_JOINTS)).union((I_DRY_RUN,))
+
+
+def factory_defaults(arm, node_id: int) -> list[int]:
+    """Parameter values from the generated arm module and the board's node-id straps."""
+    v = [0] * N_PARAMS
+    v[I_NODE_ID] = node_id if 1 <= node_id <= 63 else 1
+    v[I_TELEMETRY_HZ] = DEFAULT_TELEMETRY_HZ
+    v[I_HEARTBEAT_TIMEOUT_MS] = DEFAULT_HEARTBEAT_TIMEOUT_MS
+    v[I_FOLLOWING_ERROR_MDEG] = DEFAULT_FOLLOWING_ERROR_MDEG
+    v[I_DRY_RUN] = 0
+    for j in range(N_JOINTS):
+        v[I_LOWER + j] = arm.LOWER_MDEG[j]
+        v[I_UPPER + j] = arm.UPPER_MDEG[j]
+        v[I_PULSE_LOWER + j] = arm.PULSE_AT_LOWER_US[j]
+        v[I_PULSE_UPPER + j] = arm.PULSE_AT_UPPER_US[j]
+        v[I_SPEED + j] = arm.MAX_SPEED_MDEG_S[j]
+        v[I_ACCEL + j] = arm.MAX_ACCEL_MDEG_S2[j]
+    return v
+
+
+def check_set(values: list[int], param: int, value: int) -> int:
+    """0 if `param` may take `value` given the others, else a NACK error code."""
+    entry = PARAM_INDEX.get(param)
+    if entry is None:
+        return P.ERR_UNKNOWN_PARAM
+    i, lo, hi = entry
+    if value < lo or value > hi:
+        return P.ERR_OUT_OF_RANGE
+    # keep every joint's range non-empty and its calibration invertible
+    if I_LOWER <= i < I_LOWER + N_JOINTS and value >= values[I_UPPER + i - I_LOWER]:
+        return P.ERR_OUT_OF_RANGE
+    if I_UPPER <= i < I_UPPER + N_JOINTS and value <= values[I_LOWER + i - I_UPPER]:
+        return P.ERR_OUT_OF_RANGE
+    if I_PULSE_LOWER <= i < I_PULSE_LOWER + N_JOINTS and value == values[I_PULSE_UPPER + i - I_PULSE_LOWER]:
+        return P.ERR_OUT_OF_RANGE
+    if I_PULSE_UPPER <= i < I_PULSE_UPPER + N_JOINTS and value == values[I_PULSE_LOWER + i - I_PULSE_UPPER]:
+        return P.ERR_OUT_OF_RANGE
+    return 0
+
+
+def _record_words(values: list[int], key: bytes, key_set: int, seq: int) -> list[int]:
+    payload = [v & 0xFFFFFFFF for v in values]
+    payload.append(key_set & 1)
+    for k in range(0, KEY_BYTES, 4):
+        payload.append(int.from_bytes(key[k:k + 4], "little"))
+    words = [MAGIC, seq & 0xFFFFFFFF, FORMAT_VERSION | (len(payload) << 16)] + payload
+    words.append(crc32(_words_bytes(words)))
+    words.append(0)  # commit marker
+    return words
+
+
+def _words_bytes(words: list[int]) -> bytes:
+    out = bytearray()
+    for w in words:
+        out += w.to_bytes(4, "little")
+    return bytes(out)
+
+
+def record_size_bytes() -> int:
+    return 4 * (3 + N_PARAMS + 1 + KEY_BYTES // 4 + 2)
+
+
+class ConfigStore:
+    """Two-slot record store on the HAL flash (slot k = page k)."""
+
+    def __init__(self, flash) -> None:
+        self.flash = flash
+        self.seq = 0  # sequence of the record loaded or last saved
+        self.slot = 1  # slot of that record (so the first save goes to slot 0)
+        self.saves = 0
+
+    def _read_slot(self, slot: int) -> tuple[int, int, list[int] | None]:
+        """(status, seq, payload words) where status is LOAD_EMPTY / LOAD_OK / LOAD_CORRUPT."""
+        base = slot * self.flash.page_size
+        head = self.flash.read(base, 12)
+        magic = int.from_bytes(head[0:4], "little")
+        seq = int.from_bytes(head[4:8], "little")
+        fmt = int.from_bytes(head[8:12], "little")
+        n_payload = fmt >> 16
+        expected = N_PARAMS + 1 + KEY_BYTES // 4
+        if magic != MAGIC or (fmt & 0xFFFF) != FORMAT_VERSION or n_payload != expected:
+            # unknown layout: corrupt only if the slot's commit position is programmed
+            commit = int.from_bytes(self.flash.read(base + 4 * (3 + expected + 1), 4), "little")
+            return (LOAD_CORRUPT if commit == 0 and magic != BLANK_WORD else LOAD_EMPTY), 0, None
+        n_words = 3 + n_payload
+        body = self.flash.read(base, 4 * n_words)
+        crc = int.from_bytes(self.flash.read(base + 4 * n_words, 4), "little")
+        commit = int.from_bytes(self.flash.read(base + 4 * (n_words + 1), 4), "little")
+        if crc32(body) == crc:
+            words = [int.from_bytes(body[k:k + 4], "little") for k in range(12, len(body), 4)]
+            return LOAD_OK, seq, words
+        return (LOAD_CORRUPT if commit == 0 else LOAD_EMPTY), seq, None
+
+    def load(self) -> tuple[int, list[int] | None, bytes, int]:
+        """(status, parameter values or None, key, key_set) from the newest valid slot."""
+        best = None
+        corrupt = False
+        for slot in (0, 1):
+            status, seq, words = self._read_slot(slot)
+            if status == LOAD_CORRUPT:
+                corrupt = True
+            elif status == LOAD_OK:
+                # serial-number arithmetic: seq a is newer than b if (a - b) mod 2^32 < 2^31
+                if best is None or ((seq - best[0]) & 0xFFFFFFFF) < 0x80000000:
+                    best = (seq, slot, words)
+        if best is None:
+            return (LOAD_CORRUPT if corrupt else LOAD_EMPTY), None, bytes(KEY_BYTES), 0
+        self.seq, self.slot, words = best
+        values = [w - (1 << 32) if w & 0x80000000 else w for w in words[:N_PARAMS]]
+        key_set = words[N_PARAMS] & 1
+        key = _words_bytes(words[N_PARAMS + 1:N_PARAMS + 1 + KEY_BYTES // 4])
+        ok = all(lo <= values[i] <= hi for i, lo, hi in PARAM_INDEX.values())
+        if not ok:  # a valid CRC over values this firmware would never write: treat as corrupt
+            return LOAD_CORRUPT, None, bytes(KEY_BYTES), 0
+        return (LOAD_CORRUPT if corrupt else LOAD_OK), values, key, key_set
+
+    def save(self, values: list[int], key: bytes, key_set: int) -> bool:
+        """Write a new record into the older slot. False if the flash refused an operation."""
+        slot = 1 - self.slot
+        seq = (self.seq + 1) & 0xFFFFFFFF
+        words = _record_words(values, key, key_set, seq)
+        flash = self.flash
+        if not flash.erase_page(slot):
+            return False
+        base = slot * flash.page_size
+        for k, w in enumerate(words):
+            if not flash.write_word(base + 4 * k, w):
+                return False
+        self.slot = slot
+        self.seq = seq
+        self.saves += 1
+        return True

@@ -1,0 +1,108 @@
+"""Simulated UART: bounded byte rings in each direction, overflow counters, and the fault
+knobs of a bad cable (byte loss, duplication, bit errors, unplugged), applied on the wire as
+ArduPilot SITL does, never in the application."""
+
+from __future__ import annotations
+
+import random
+
+from firmware_sim.hal.interfaces import Uart
+
+
+class LineFaults:
+    """Per-direction wire faults; rates are probabilities per byte."""
+
+    def __init__(self, rng: random.Random) -> None:
+        self.loss_rate = 0.0
+        self.dup_rate = 0.0
+        self.bit_error_rate = 0.0
+        self.bytes_lost = 0
+        self.bytes_duplicated = 0
+        self.bits_flipped = 0
+        self._rng = rng
+
+    @property
+    def active(self) -> bool:
+        return bool(self.loss_rate or self.dup_rate or self.bit_error_rate)
+
+    def apply(self, data: bytes) -> bytes:
+        rng = self._rng
+        out = bytearray()
+        for byte in data:
+            if self.loss_rate and rng.random() < self.loss_rate:
+                self.bytes_lost += 1
+                continue
+            if self.bit_error_rate and rng.random() < self.bit_error_rate:
+                byte ^= 1 << rng.randrange(8)
+                self.bits_flipped += 1
+            out.append(byte)
+            if self.dup_rate and rng.random() < self.dup_rate:
+                out.append(byte)
+                self.bytes_duplicated += 1
+        return bytes(out)
+
+
+class SimUart(Uart):
+    """The MCU side is the `Uart` interface; the host side is `host_write` / `host_read`."""
+
+    def __init__(self, *, rx_capacity: int = 1024, tx_capacity: int = 8192, seed: int = 0) -> None:
+        self.rx_capacity = rx_capacity
+        self.tx_capacity = tx_capacity
+        self._rx = bytearray()  # host -> MCU, waiting for the firmware
+        self._tx = bytearray()  # MCU -> host, waiting for the host
+        self.rx_overflows = 0  # bytes dropped because the MCU's receive ring was full
+        self.tx_overflows = 0  # bytes dropped because the transmit ring was full
+        self.rx_bytes = 0
+        self.tx_bytes = 0
+        self.connected = True  # False: cable pulled, every byte in both directions is lost
+        rng = random.Random(seed ^ 0x5A17)
+        self.to_mcu = LineFaults(rng)
+        self.to_host = LineFaults(rng)
+
+    # --- MCU side ------------------------------------------------------------------------
+    def rx_available(self) -> int:
+        return len(self._rx)
+
+    def read(self, max_bytes: int) -> bytes:
+        rx = self._rx
+        if not rx:
+            return b""
+        data = bytes(rx[:max_bytes])
+        del rx[:max_bytes]
+        return data
+
+    def write(self, data: bytes) -> int:
+        n = len(data)
+        if not self.connected:
+            return n  # the UART still shifts the bytes out; they reach nobody
+        if self.to_host.active:
+            data = self.to_host.apply(data)
+        room = self.tx_capacity - len(self._tx)
+        if len(data) > room:
+            self.tx_overflows += len(data) - room
+            data = data[:room]
+        self._tx += data
+        self.tx_bytes += len(data)
+        return n
+
+    # --- host side -----------------------------------------------------------------------
+    def host_write(self, data: bytes) -> None:
+        if not self.connected or not data:
+            return
+        if self.to_mcu.active:
+            data = self.to_mcu.apply(data)
+        room = self.rx_capacity - len(self._rx)
+        if len(data) > room:
+            self.rx_overflows += len(data) - room
+            data = data[:room]
+        self._rx += data
+        self.rx_bytes += len(data)
+
+    def host_read(self) -> bytes:
+        data = bytes(self._tx)
+        self._tx.clear()
+        return data
+
+    def reset_mcu_side(self) -> None:
+        """MCU reset: the receive ring is cleared; bytes already sent stay on the wire."""
+        self._rx.clear()
