@@ -1,0 +1,287 @@
+"""The fuzz campaign: seeded workers, each with its own simulated MCU, feed every input
+class to the real firmware and check the invariants after every input.
+
+Per input (serial): the bytes go into the simulated UART; the firmware ticks at 1 kHz until
+it has drained them; then
+- every frame in the input must have been counted by the link (received or rejected, by
+  reason), unless the UART's own receive ring overflowed (then the HAL counted the bytes);
+- every addressable rejected frame (intact header for this node) must have been NACKed;
+- a fresh PING must be answered within a few ticks (the decoder resynchronised);
+- no exception escaped the loop or was caught by its catch-all (``Firmware.exceptions``);
+- at every PWM frame in between, the pins obey the calibration, the slew limit and the
+  state (``invariants.FrameChecker``).
+CAN inputs go to the firmware's CAN controller the same way. Command classes (valid frames
+with extreme values, floods) are interleaved with ARM / RESET_FAULT / e-stop presses and
+simulated time, so they run against an armed, moving arm too.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import time
+from dataclasses import dataclass, field
+
+from firmware_sim.generated import protocol_defs as P
+from hostlink.protocol.can_mapping import CanDecoder, encode_can
+from hostlink.protocol.framing import SerialDecoder, encode_serial
+from hostlink.protocol.packet import Packet
+from hostlink.selftest.generators import CAN_CLASSES, COMMAND_CLASSES, SERIAL_CLASSES, Generators
+from hostlink.selftest.invariants import FrameChecker, Violations
+from hostlink.selftest.target import FuzzBoard
+
+NODE = 1
+SYNC_TICKS = 20  # a resync PING must be answered within this many ms
+DRAIN_TICKS = 200  # an input must be drained from the UART within this many ms
+REBOOT_EVERY = 20_000  # inputs per board before a fresh one (bounds state drift, like a power cycle)
+
+
+@dataclass
+class WorkerResult:
+    seed: int
+    inputs: dict[str, int] = field(default_factory=dict)
+    frames: dict[str, int] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)
+    examples: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def merge(self, other: WorkerResult) -> None:
+        for mine, theirs in ((self.inputs, other.inputs), (self.frames, other.frames),
+                             (self.counts, other.counts)):
+            for k, n in theirs.items():
+                mine[k] = mine.get(k, 0) + n
+        self.examples += [e for e in other.examples if len(self.examples) < 10]
+        self.seconds = max(self.seconds, other.seconds)
+
+
+COUNT_KEYS = (
+    "exceptions", "uncounted_frames", "not_nacked", "resync_failures", "delayed_frames",
+    "resync_pings", "ticks", "pwm_frames", "ring_overflow_inputs", "estop_presses",
+    *Violations.KEYS,
+)
+
+
+class Worker:
+    def __init__(self, seed: int, can: bool = True) -> None:
+        self.seed = seed
+        self.rng = random.Random(seed * 7919 + 1)
+        self.gen = Generators(seed, NODE)
+        self.classes = list(SERIAL_CLASSES) + (list(CAN_CLASSES) if can else [])
+        self.res = WorkerResult(seed, dict.fromkeys(self.classes, 0), dict.fromkeys(self.classes, 0),
+                                dict.fromkeys(COUNT_KEYS, 0))
+        self.violations = Violations()
+        self.nonce = seed << 20
+        self.board_inputs = 0
+        self._new_board()
+
+    # ------------------------------------------------------------------ board lifecycle
+    def _new_board(self) -> None:
+        if getattr(self, "board", None) is not None:
+            self._harvest()
+        self.board = FuzzBoard(seed=self.rng.randrange(1 << 30), node_id=NODE)
+        self.checker = FrameChecker(self.board.fw, self.violations)
+        self.board.on_frame = self.checker.check_frame
+        self.sdec = SerialDecoder(node=NODE)
+        self.cdec = CanDecoder(node=NODE)
+        self.board_inputs = 0
+        self._ticks0 = 0
+
+    def _harvest(self) -> None:
+        """Fold the finished board's counters into the result."""
+        b = self.board
+        c = self.res.counts
+        c["exceptions"] += b.escaped + b.fw.exceptions
+        c["ticks"] += b.clock.now_us // 1000
+        c["pwm_frames"] += self.checker.frames
+
+    def finish(self) -> WorkerResult:
+        self._harvest()
+        self.board = None
+        for k, n in self.violations.counts.items():
+            self.res.counts[k] += n
+        self.res.examples += self.violations.examples
+        return self.res
+
+    # ------------------------------------------------------------------ helpers
+    def _drain_uart(self) -> None:
+        b = self.board
+        for _ in range(DRAIN_TICKS):
+            if not b.uart.rx_available():
+                break
+            b.step_ms(1)
+        b.step_ms(1)
+
+    def _serial_out(self) -> list:
+        return self.sdec.feed(self.board.serial_read())
+
+    def _link_total(self) -> int:
+        link = self.board.fw.links[0]
+        return link.counters["rx_ok"] + link.error_total
+
+    def _resync_serial(self) -> list:
+        """Send a PING with a fresh nonce; the packets seen until its PONG arrives."""
+        self.nonce = (self.nonce + 1) & 0xFFFFFFFF
+        b = self.board
+        b.serial_write(self.gen.sync_ping(self.nonce))
+        seen = []
+        for _ in range(SYNC_TICKS):
+            b.step_ms(1)
+            got = self._serial_out()
+            seen += got
+            if any(p.name == "PONG" and p.fields["nonce"] == self.nonce for p in got):
+                self.res.counts["resync_pings"] += 1
+                return seen
+        self.res.counts["resync_failures"] += 1
+        self._example(f"no PONG within {SYNC_TICKS} ms after a {self._cls} input")
+        return seen
+
+    def _example(self, text: str) -> None:
+        if len(self.res.examples) < 10:
+            self.res.examples.append(f"seed {self.seed}: {text}")
+
+    def _maybe_arm(self) -> None:
+        """Before a command input: often arm (and clear faults), sometimes press the e-stop."""
+        rng = self.rng
+        b = self.board
+        r = rng.random()
+        if b.gpio.estop_pressed and r < 0.5:
+            b.gpio.estop_pressed = False
+        if r < 0.05:
+            b.gpio.estop_pressed = True
+            self.res.counts["estop_presses"] += 1
+            return
+        if r < 0.6:
+            s = b.fw.state
+            names = []
+            if s in (P.STATE_FAULT, P.STATE_ESTOP):
+                names.append("RESET_FAULT")
+            if s in (P.STATE_FAULT, P.STATE_ESTOP, P.STATE_IDLE):
+                names.append("ARM")
+            for name in names:
+                b.serial_write(encode_serial(Packet(name, self.gen.next_seq(), NODE, {})))
+            if names:
+                b.step_ms(2)
+
+    # ------------------------------------------------------------------ one input
+    def run_input(self, cls: str) -> None:
+        self._cls = cls
+        res = self.res
+        res.inputs[cls] += 1
+        if cls in COMMAND_CLASSES:
+            self._maybe_arm()
+        if cls.startswith("can_"):
+            self._run_can(cls)
+        else:
+            self._run_serial(cls)
+        if cls in COMMAND_CLASSES:
+            # let a started move run for a while, frame by frame under the checker
+            self.board.step_ms(self.rng.choice((0, 20, 60, 200)))
+        self.board_inputs += 1
+        if self.board_inputs >= REBOOT_EVERY:
+            self._new_board()
+
+    def _run_serial(self, cls: str) -> None:
+        b = self.board
+        inp = self.gen.serial(cls)
+        self.res.frames[cls] += inp.frames
+        before = self._link_total()
+        ovf = b.uart.rx_overflows
+        b.serial_write(inp.data)
+        self._drain_uart()
+        seen = self._serial_out()
+        counted = self._link_total() - before
+        if b.uart.rx_overflows != ovf:
+            self.res.counts["ring_overflow_inputs"] += 1  # the HAL counted the dropped bytes
+        elif counted < inp.frames:
+            self.res.counts["delayed_frames"] += inp.frames - counted
+        seen += self._resync_serial()
+        counted = self._link_total() - before - 1  # minus the resync PING
+        if b.uart.rx_overflows == ovf and counted != inp.frames:
+            self.res.counts["uncounted_frames"] += abs(inp.frames - counted)
+            self._example(f"{cls}: {inp.frames} frames in, {counted} counted: {inp.data[:40].hex()}")
+        if inp.nack:
+            nacked = {(p.fields["msg_id"], p.fields["seq"]) for p in seen if p.name == "NACK"}
+            for key in inp.nack:
+                if key not in nacked:
+                    self.res.counts["not_nacked"] += 1
+
+    def _can_out(self) -> list:
+        out = []
+        for arb, data in self.board.can_read():
+            p = self.cdec.feed(arb, data)
+            if p is not None:
+                out.append(p)
+        return out
+
+    def _run_can(self, cls: str) -> None:
+        b = self.board
+        inp = self.gen.can(cls)
+        self.res.frames[cls] += len(inp.frames)
+        link = b.fw.links[1]
+        before = link.counters["rx_ok"] + link.error_total + link.counters["filtered"]
+        # the controller's FIFO holds 32 frames: feed as the bus would, a few per ms
+        frames = inp.frames
+        for i in range(0, len(frames), 8):
+            b.can_send(frames[i:i + 8])
+            b.step_ms(1)
+        b.step_ms(1)
+        self._can_out()
+        after = link.counters["rx_ok"] + link.error_total + link.counters["filtered"]
+        if cls in ("can_bad_length", "can_unknown_id", "can_wrong_node") and after == before:
+            self.res.counts["uncounted_frames"] += 1
+            self._example(f"{cls}: nothing counted for {frames}")
+        # resync: a PING must get its PONG
+        self.nonce = (self.nonce + 1) & 0xFFFFFFFF
+        b.can_send(encode_can(Packet("PING", self.gen.next_seq(), NODE, {"nonce": self.nonce})))
+        for _ in range(SYNC_TICKS):
+            b.step_ms(1)
+            if any(p.name == "PONG" and p.fields["nonce"] == self.nonce for p in self._can_out()):
+                self.res.counts["resync_pings"] += 1
+                return
+        self.res.counts["resync_failures"] += 1
+        self._example(f"no CAN PONG within {SYNC_TICKS} ms after a {cls} input")
+
+
+def run_worker(seed: int, max_frames: int | None, seconds: float | None, can: bool = True) -> WorkerResult:
+    """Run inputs round-robin over the classes until ``max_frames`` frames or ``seconds``."""
+    t0 = time.perf_counter()
+    w = Worker(seed, can=can)
+    classes = w.classes
+    total = 0
+    i = 0
+    deadline = None if seconds is None else t0 + seconds
+    while True:
+        cls = classes[i % len(classes)]
+        i += 1
+        w.run_input(cls)
+        total = sum(w.res.frames.values())
+        if max_frames is not None and total >= max_frames:
+            break
+        if deadline is not None and (i % 64 == 0) and time.perf_counter() >= deadline:
+            break
+    res = w.finish()
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def _worker_entry(args: tuple) -> WorkerResult:
+    return run_worker(*args)
+
+
+def run_campaign(frames: int | None, seconds: float | None, seed: int, workers: int | None = None,
+                 can: bool = True) -> WorkerResult:
+    """Split the budget over ``workers`` processes (default: all cores), merge the results."""
+    n = workers or os.cpu_count() or 1
+    per = None if frames is None else -(-frames // n)
+    jobs = [(seed * 1000 + k, per, seconds, can) for k in range(n)]
+    if n == 1:
+        results = [_worker_entry(jobs[0])]
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(n) as pool:
+            results = pool.map(_worker_entry, jobs)
+    total = WorkerResult(seed)
+    for r in results:
+        total.merge(r)
+    return total
