@@ -21,6 +21,8 @@ class ServoPreset:
     adc_noise_counts: float
     stall_torque_nm: float
     rotor_inertia_kgm2: float
+    mass_kg: float = 0.055
+    full_torque_error_deg: float = 2.0
 
     @property
     def speed_deg_s(self) -> float:
@@ -28,7 +30,7 @@ class ServoPreset:
 
 
 _FIELDS = ("deadband_us", "speed_s_per_60deg", "time_constant_ms", "adc_noise_counts",
-           "stall_torque_nm", "rotor_inertia_kgm2")
+           "stall_torque_nm", "rotor_inertia_kgm2", "mass_kg", "full_torque_error_deg")
 
 
 def preset_names() -> list[str]:
