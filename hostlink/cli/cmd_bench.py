@@ -176,8 +176,46 @@ def run_firmware(res, ctx: dict) -> None:
     run_firmware_cost(ctx["args"].arm, 50 if ctx["quick"] else 1_000, CORE_HZ, TICK_HZ, res)
 
 
+# tools/bench_sim.py's per-plant fields -> our key names (unit in the name), by kind.
+SIM_MEDIAN_FIELDS = {"realtime_factor": "realtime_x", "us_per_tick": "tick_us", "wall_s": "wall_s"}
+SIM_COUNT_FIELDS = {"sim_s": "sim_s", "telemetry_frames": "telemetry_frames_n", "telemetry_hz": "telemetry_hz",
+                    "moves": "moves_n", "faults": "fault_flags_n", "tick_overruns": "tick_overruns_n",
+                    "exceptions": "exceptions_n", "physics_substep_hz": "physics_substep_hz"}
+
+
 def run_sim(res, ctx: dict) -> None:
-    _run_external(res, "sim", "tools.bench_sim", "run_sim_bench", ctx["quick"])
+    """tools/bench_sim.py's run_sim_bench, repeated R times: median and spread per plant."""
+    from tools.bench_common import Stat
+
+    mod = _import_external("tools.bench_sim")
+    runs = [mod.run_sim_bench(ctx["quick"]) for _ in range(ctx["repeats"])]
+    for plant in ("kinematic", "physics"):
+        rows = [r.get(plant) for r in runs]
+        if not rows[0]:
+            res.skip(f"sim.{plant}", "run_sim_bench returned no figures for this plant")
+            continue
+        if "error" in rows[0]:
+            res.skip(f"sim.{plant}", str(rows[0]["error"]))
+            continue
+        for field, name in SIM_MEDIAN_FIELDS.items():
+            if isinstance(rows[0].get(field), int | float):
+                res.put(f"sim.{plant}.{name}", Stat.of([float(r[field]) for r in rows]))
+        for field, name in SIM_COUNT_FIELDS.items():
+            v = rows[-1].get(field)
+            if isinstance(v, int | float) and not isinstance(v, bool):
+                res.put(f"sim.{plant}.{name}", v)
+        res.notes[f"sim.{plant}"] = f"servo {rows[0].get('servo')}, IK moves {'on' if rows[0].get('ik') else 'off'}"
+
+
+def _import_external(module: str):
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name and module.startswith(exc.name):
+            raise _SectionSkip(f"{module.replace('.', '/')}.py not there yet") from exc
+        raise
 
 
 def run_link(res, ctx: dict) -> None:
@@ -186,15 +224,7 @@ def run_link(res, ctx: dict) -> None:
 
 def _run_external(res, prefix: str, module: str, func: str, quick: bool) -> None:
     """Call another helper's bench (dict of figures) and file its numbers under `prefix.`."""
-    import importlib
-
-    try:
-        mod = importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name and module.startswith(exc.name):
-            raise _SectionSkip(f"{module.replace('.', '/')}.py not there yet") from exc
-        raise
-    out = getattr(mod, func)(quick)
+    out = getattr(_import_external(module), func)(quick)
     for key, value in flatten(out, prefix).items():
         if isinstance(value, int | float | bool | str) or value is None:
             if value is None:
@@ -318,22 +348,6 @@ SECTION_RUNNERS = {"ik": run_ik, "firmware": run_firmware, "sim": run_sim, "link
 # -- goals ---------------------------------------------------------------------------------------
 
 
-def _first(res, *keys: str) -> tuple[str, float | None]:
-    for k in keys:
-        v = res.get(k)
-        if isinstance(v, int | float) and not isinstance(v, bool):
-            return k, float(v)
-    return keys[0], None
-
-
-def _find(res, *words: str) -> tuple[str, float | None]:
-    """The first numeric figure whose key contains every word (for other helpers' dicts)."""
-    for k, v in res.figures.items():
-        if all(w in k for w in words) and isinstance(v, int | float) and not isinstance(v, bool):
-            return k, float(v)
-    return ".".join(words), None
-
-
 def evaluate_goals(res, sections: list[str]) -> None:
     from tools.bench_common import Goal
 
@@ -371,14 +385,11 @@ def evaluate_goals(res, sections: list[str]) -> None:
         goals.append(Goal("share of a 1 kHz tick at 100 MHz (one solve per tick)", "firmware.tick_share_pct",
                           res.get("firmware.tick_share_pct"), 100.0, higher_is_better=False))
     if "sim" in sections:
-        k, v = _first(res, "sim.kinematic.realtime_x", "sim.kinematic_realtime_x")
-        if v is None:
-            k, v = _find(res, "sim.", "kinematic")
-        goals.append(Goal("simulator, kinematic plant, x real time", k, v, 50.0))
-        k, v = _first(res, "sim.physics.realtime_x", "sim.physics_realtime_x")
-        if v is None:
-            k, v = _find(res, "sim.", "physics")
-        goals.append(Goal("simulator, pymunk physics plant, x real time", k, v, 10.0))
+        for plant, floor in (("kinematic", 50.0), ("physics", 10.0)):
+            k = f"sim.{plant}.realtime_x"
+            goals.append(Goal(f"simulator, {plant} plant, 4 servos, 1 kHz, telemetry on: x real time", k,
+                              res.get(k), floor, extra_ok=not res.get(f"sim.{plant}.exceptions_n"),
+                              note=f"{_us(res.get(f'sim.{plant}.tick_us'))} us wall per tick" if res.get(k) else ""))
     res.goals.extend(goals)
 
 

@@ -50,7 +50,7 @@ def run_bench(*args: str, blocked: str = "") -> tuple[int, dict | None, str]:
 @pytest.fixture(scope="module")
 def ik_run() -> dict:
     code, data, err = run_bench(
-        "--quick", "--json", "--only", "ik,firmware", "--n", "30", "--repeats", "1", "--engines", FAST_ENGINES,
+        "--quick", "--json", "--only", "ik,firmware,sim", "--n", "30", "--repeats", "1", "--engines", FAST_ENGINES,
         blocked="torch",
     )
     assert data is not None, err
@@ -98,6 +98,8 @@ def test_every_requested_engine_is_measured_or_skipped_with_a_reason(ik_run: dic
         measured = f"{key}.per_target_us" in fig
         assert measured or (f"ik.{name}" in skipped and skipped[f"ik.{name}"]), name
     assert "firmware.solve_mean_cycles" in fig or skipped.get("firmware")
+    for plant in ("kinematic", "physics"):
+        assert fig.get(f"sim.{plant}.realtime_x", 0) > 0 or skipped.get(f"sim.{plant}") or skipped.get("sim")
     statuses = {g["goal"]: g["status"] for g in ik_run["goals"]}
     assert statuses and set(statuses.values()) <= {"PASS", "MISS", "SKIP"}
     ann = next(g for g in ik_run["goals"] if g["key"] == "ik.ann_numpy.batch_targets_per_s")
