@@ -9,9 +9,10 @@ converted here and nowhere else.
         status = arm.wait_until_idle()
 
 Rules this class keeps:
-- A command is sent with a sequence number; a retry after a timeout resends the SAME sequence
-  number, so the firmware (which remembers the last (link, seq, msg id) it executed and
-  answers a repeat from its cache) never executes a retried command twice.
+- A command is sent with a sequence number; a retry after a timeout resends the IDENTICAL
+  frame (same seq, same signing timestamp and signature), so the firmware, which remembers
+  its recent replies by (msg_id, seq, payload, signature) and answers a repeat from that
+  cache, never executes a retried command twice.
 - A NACK raises ``ArmNack`` (code, name, detail); no answer after all retries raises
   ``ArmTimeoutError``.
 - Heartbeats: on a real link a background thread sends HEARTBEAT every ``heartbeat_s`` and
@@ -41,8 +42,6 @@ UM_PER_M = 1_000_000.0
 
 #: states in which the arm is not moving and will not move by itself
 SETTLED_STATES = ("IDLE", "ARMED", "HOLD", "FAULT", "ESTOP")
-#: the host's id in the HEARTBEAT ``sender`` field (firmware nodes are 1..63)
-HOST_SENDER_ID = 0
 
 
 def _rad_to_mdeg(value_rad: float) -> int:
@@ -284,8 +283,11 @@ class ArmClient:
 
         self._hb_seq = (self._hb_seq + 1) & 0xFF
         uptime_ms = int((self.transport.now() - self._t0) * 1000) & 0xFFFF_FFFF
-        fields = {"sender": HOST_SENDER_ID, "state": 0, "fault_flags": 0, "uptime_ms": uptime_ms}
-        self.transport.send(Packet("HEARTBEAT", self._hb_seq, self.node, fields))
+        # the schema: from the host, state = 0 and fault_flags = 0; it only feeds the watchdog
+        fields = {"state": 0, "fault_flags": 0, "uptime_ms": uptime_ms}
+        # to node 0 (broadcast): on CAN this keeps the host's heartbeat id (0x000) apart from
+        # the firmware's (node << 5); every node accepts it
+        self.transport.send(Packet("HEARTBEAT", self._hb_seq, 0, fields))
 
     # -- receiving -----------------------------------------------------------------------------
     def _dispatch(self, packet: Any) -> bool:
@@ -361,12 +363,13 @@ class ArmClient:
         signer = self._signer if spec.state_changing else None
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         retries = self.retries if retries is None else retries
+        wire = self.transport.encode(packet, signer)
         for attempt in range(1, retries + 2):
             if attempt > 1:
                 self.retried += 1
-            # a retry is re-encoded: same seq, fresh signing timestamp (a replayed timestamp
-            # would be refused); the firmware's seq cache keeps it from running twice
-            self.transport.send(packet, signer=signer)
+            # a retry is the identical frame (same seq, same signing timestamp and signature):
+            # the firmware answers a repeat from its reply cache and does not execute it again
+            self.transport.resend(wire)
             answer = self._wait_for(spec.id, seq, expect, timeout_s)
             if answer is not None:
                 if answer.name == "NACK":

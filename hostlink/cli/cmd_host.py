@@ -116,10 +116,10 @@ def open_client(args: argparse.Namespace) -> Iterator[Any]:
 def _errors_as_cli(args: argparse.Namespace) -> Iterator[None]:
     from hostlink.errors import ArmLinkError, ArmNack, ArmStateError, ArmTimeoutError
 
-    def fail(kind: str, message: str, code: int, **extra: Any) -> CliError:
+    def fail(kind: str, message: str, exit_code: int, **extra: Any) -> CliError:
         if getattr(args, "json", False):
             print_json({"ok": False, "error": kind, "message": message, **extra})
-        return CliError(message, exit_code=code)
+        return CliError(message, exit_code=exit_code)
 
     try:
         yield
@@ -256,19 +256,27 @@ def _finish_motion(args: argparse.Namespace, c: Any, ack: Any) -> None:
 
 
 def cmd_move(args: argparse.Namespace) -> int:
+    from hostlink.errors import ArmNack
+
     speed = _pct_to_speed(args.speed)
     pitch = math.radians(args.pitch) if args.pitch is not None else None
     with open_client(args) as c:
         if args.arm_first:
             c.arm()
-        ack = c.move_to(
-            (args.x / 1000.0, args.y / 1000.0, args.z / 1000.0),
-            pitch_rad=pitch,
-            speed=speed,
-            duration_s=args.duration,
-            allow_clamp=args.allow_clamp,
-            linear=args.linear,
-        )
+        try:
+            ack = c.move_to(
+                (args.x / 1000.0, args.y / 1000.0, args.z / 1000.0),
+                pitch_rad=pitch,
+                speed=speed,
+                duration_s=args.duration,
+                allow_clamp=args.allow_clamp,
+                linear=args.linear,
+            )
+        except ArmNack as exc:
+            if exc.error_name == "UNREACHABLE":  # say where the nearest reachable point is
+                near = [_mm(v) for v in c.status().nearest_m]
+                exc.args = (f"{exc}; nearest reachable point {near[0]:.2f} {near[1]:.2f} {near[2]:.2f} mm",)
+            raise
         _finish_motion(args, c, ack)
     return 0
 

@@ -114,12 +114,20 @@ class Transport(ABC):
             time.sleep(seconds)
 
     # -- packets -------------------------------------------------------------------------------
-    def send(self, packet: Any, signer: Any = None) -> None:
+    def send(self, packet: Any, signer: Any = None) -> Any:
         """Frame ``packet`` with the protocol codec (signing it with ``signer`` if given) and
-        write it."""
+        write it. Returns the encoded wire form, for ``resend``."""
+        wire = self.encode(packet, signer)
+        self.resend(wire)
+        return wire
+
+    def resend(self, wire: Any) -> None:
+        """Write an already encoded packet again, byte for byte: a retry must be the
+        identical frame (same seq, same signing timestamp and signature) so the firmware
+        recognises it and answers from its cache instead of executing it twice."""
         self._check_open()
         with self._send_lock:
-            self._send_packet(packet, signer)
+            self._send_encoded(wire)
             self.stats.tx_packets += 1
 
     def recv(self, timeout_s: float) -> Any | None:
@@ -155,7 +163,11 @@ class Transport(ABC):
 
     # -- what the two families fill in ------------------------------------------------------
     @abstractmethod
-    def _send_packet(self, packet: Any, signer: Any) -> None: ...
+    def encode(self, packet: Any, signer: Any = None) -> Any:
+        """The wire form of ``packet`` (bytes for a stream, [(id, data)] for CAN)."""
+
+    @abstractmethod
+    def _send_encoded(self, wire: Any) -> None: ...
 
     @abstractmethod
     def _receive_some(self, timeout_s: float) -> list[Any]:
@@ -175,10 +187,13 @@ class StreamTransport(Transport):
         self._decoder = SerialDecoder()
         self._capture = CaptureLog(capture_path, self.now) if capture_path else None
 
-    def _send_packet(self, packet: Any, signer: Any) -> None:
+    def encode(self, packet: Any, signer: Any = None) -> bytes:
         from hostlink.protocol.framing import encode_serial
 
-        self.write_raw(encode_serial(packet, signer=signer), _locked=True)
+        return encode_serial(packet, signer=signer)
+
+    def _send_encoded(self, wire: bytes) -> None:
+        self.write_raw(wire, _locked=True)
 
     def write_raw(self, data: bytes, _locked: bool = False) -> None:
         """Write raw bytes as they are (tests use it for bad CRC / bad length frames)."""
@@ -230,11 +245,14 @@ class FrameTransport(Transport):
 
         self._decoder = CanDecoder()
 
-    def _send_packet(self, packet: Any, signer: Any) -> None:
+    def encode(self, packet: Any, signer: Any = None) -> list[tuple[int, bytes]]:
         from hostlink.protocol.can_mapping import encode_can
 
-        for arbitration_id, data in encode_can(packet, signer=signer):
-            self._send_one(arbitration_id, bytes(data))
+        return [(arb, bytes(data)) for arb, data in encode_can(packet, signer=signer)]
+
+    def _send_encoded(self, wire: list[tuple[int, bytes]]) -> None:
+        for arbitration_id, data in wire:
+            self._send_one(arbitration_id, data)
 
     def send_frame(self, arbitration_id: int, data: bytes) -> None:
         """Send one raw CAN frame (tests use it for unknown ids and bad lengths)."""
