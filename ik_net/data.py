@@ -21,6 +21,7 @@ same seed gives the same data, and test targets are never training targets.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ SAMPLINGS = ("joint", "workspace", "mixed")
 SPLITS = ("train", "val", "test")
 VOXEL_M = 0.01  # density grid for workspace-uniform rejection (1 cm cells)
 PILOT_SAMPLES = 200_000
+PILOT_SEED = 0x91107  # the density estimate is a property of the arm: one fixed pilot per arm
 DENSITY_REF_QUANTILE = 0.05  # cells sparser than this quantile are kept with probability 1
 
 
@@ -117,8 +119,9 @@ def sample_joint_uniform(arm: Arm, n: int, rng: np.random.Generator) -> Split:
 class _VoxelDensity:
     """Tip density of joint-uniform sampling on a voxel grid, from a pilot sample."""
 
-    def __init__(self, arm: Arm, rng: np.random.Generator, n_pilot: int = PILOT_SAMPLES) -> None:
-        p = arm.fk(sample_joints(arm, n_pilot, rng))
+    def __init__(self, arm: Arm, n_pilot: int = PILOT_SAMPLES) -> None:
+        rng = np.random.default_rng(PILOT_SEED)
+        p = np.concatenate([arm.fk(sample_joints(arm, 50_000, rng)) for _ in range(n_pilot // 50_000)])
         self.origin = p.min(axis=0) - VOXEL_M
         keys = self._keys(p)
         uniq, counts = np.unique(keys, return_counts=True)
@@ -139,9 +142,14 @@ class _VoxelDensity:
         return np.minimum(1.0, self.ref / counts)
 
 
+@lru_cache(maxsize=4)
+def _voxel_density(arm: Arm) -> _VoxelDensity:
+    return _VoxelDensity(arm)
+
+
 def sample_workspace_uniform(arm: Arm, n: int, rng: np.random.Generator) -> Split:
     """Tips approximately uniform in the workspace, by rejection of joint-uniform candidates."""
-    density = _VoxelDensity(arm, rng)
+    density = _voxel_density(arm)
     qs: list[np.ndarray] = []
     have = 0
     while have < n:

@@ -179,6 +179,28 @@ class Objective:
         return jac.reshape(-1, theta.numel()), e.reshape(-1)
 
 
+def lm_solve(jtj: torch.Tensor, grad: torch.Tensor, mu: float) -> torch.Tensor:
+    """The LM step dw from (J^T J + mu I) dw = J^T e (the update is w - dw)."""
+    eye = torch.eye(jtj.shape[0], dtype=jtj.dtype)
+    return torch.linalg.solve(jtj + mu * eye, grad)
+
+
+def lm_update(
+    perf_fn, theta: torch.Tensor, jtj: torch.Tensor, grad: torch.Tensor, perf: float, mu: float, cfg: TrainConfig
+) -> tuple[torch.Tensor, float, float]:
+    """One trainlm iteration: raise mu x mu_inc until a step lowers perf, then lower mu x mu_dec.
+
+    Returns (theta, perf, mu); mu > cfg.mu_max means no step helped (theta unchanged).
+    """
+    while mu <= cfg.mu_max:
+        trial = theta - lm_solve(jtj, grad, mu)
+        new_perf = perf_fn(trial)
+        if math.isfinite(new_perf) and new_perf < perf:
+            return trial, new_perf, max(mu * cfg.mu_dec, 1e-20)
+        mu *= cfg.mu_inc
+    return theta, perf, mu
+
+
 def tip_error_mm(arm: Arm, net: IKNet, p: torch.Tensor) -> torch.Tensor:
     with torch.no_grad():
         return torch.linalg.norm(fk_torch(arm, net(p)) - p, dim=-1) / 1e-3
@@ -213,8 +235,8 @@ class Trainer:
             st.best_val, st.best_theta, st.best_epoch, st.fails = val, theta.clone(), epoch, 0
         else:
             st.fails += 1
-        if epoch % REPORT_EVERY == 0 or epoch <= 1:
-            row = {"epoch": epoch, "loss": train_loss, "val_loss": val, "val_mean_mm": val_mm}
+        if epoch % REPORT_EVERY == 0 or epoch <= 1:  # 0: before training
+            row = {"epoch": epoch, "loss": train_loss if math.isfinite(train_loss) else None, "val_loss": val, "val_mean_mm": val_mm}
             st.history.append(row | (extra or {}))
         return val, val_mm
 
@@ -239,7 +261,7 @@ class Trainer:
                     loss = self.obj.loss_module(self.p_train[idx], self.q_train[idx])
                     loss.backward()
                     opt.step()
-                    total += float(loss) * len(idx)
+                    total += float(loss.detach()) * len(idx)
                 sched.step()
                 st.epochs_run = epoch0 + ep
                 _, val_mm = self.check_val(epoch0 + ep, total / n, {"phase": "adam"})
@@ -263,7 +285,7 @@ class Trainer:
         steps = max(1, self.cfg.lbfgs_steps // 20)
         with self.bar(steps, "lbfgs") as bar:
             for k in range(1, steps + 1):
-                loss = float(opt.step(closure))
+                loss = float(opt.step(closure).detach())
                 self.state.epochs_run = epoch0 + k
                 _, val_mm = self.check_val(epoch0 + k, loss, {"phase": "lbfgs"})
                 bar.set_postfix(loss=f"{loss:.3g}", val_mm=f"{val_mm:.3f}")
@@ -283,7 +305,6 @@ class Trainer:
     def run_lm(self, epochs: int, epoch0: int = 0) -> None:
         cfg, st, obj = self.cfg, self.state, self.obj
         theta = self.net.flat_params()
-        eye = torch.eye(theta.numel(), dtype=DTYPE)
         mu = cfg.mu
         with self.bar(epochs, "lm") as bar:
             for ep in range(1, epochs + 1):
@@ -295,15 +316,7 @@ class Trainer:
                 if float(torch.linalg.norm(grad)) * 2.0 / e.numel() < cfg.min_grad:
                     st.stop_reason = "min_grad"
                     break
-                while mu <= cfg.mu_max:
-                    dw = torch.linalg.solve(jtj + mu * eye, grad)
-                    trial = theta - dw
-                    new_perf = obj.loss_flat(trial, p, q)
-                    if math.isfinite(new_perf) and new_perf < perf:
-                        theta, perf = trial, new_perf
-                        mu = max(mu * cfg.mu_dec, 1e-20)
-                        break
-                    mu *= cfg.mu_inc
+                theta, perf, mu = lm_update(lambda th, p=p, q=q: obj.loss_flat(th, p, q), theta, jtj, grad, perf, mu, cfg)
                 if mu > cfg.mu_max:
                     st.stop_reason = "mu_max"
                     break
@@ -322,6 +335,7 @@ class Trainer:
     # -- top level ---------------------------------------------------------------------------
     def run(self) -> tuple[IKModel, dict]:
         cfg = self.cfg
+        self.check_val(0, math.nan, {"phase": "init"})  # the untrained net, for the record
         try:
             if cfg.method == "adam":
                 self.run_adam(cfg.epochs)

@@ -1,0 +1,76 @@
+"""`armctl train`, `armctl eval`, `armctl plot` through the real CLI entry point."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hostlink.cli import cmd_train
+from hostlink.cli.main import main
+from ik_net.model import load_model
+from ik_net.train import TrainConfig
+
+
+def test_eval_json_keys(capsys):
+    assert main(["eval", "--n", "500", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["float"]) == {"mean_mm", "p95_mm", "p99_mm", "max_mm", "within_limits"}
+    assert len(out["paper_points"]) == 7
+    for row in out["paper_points"]:
+        assert set(row) == {"desired_mm", "reached_mm", "error_mm", "joints_deg"}
+        assert len(row["desired_mm"]) == 3 and len(row["joints_deg"]) == 4
+    assert out["float"]["within_limits"] == 1.0
+
+
+def test_eval_plain_prints_the_table(capsys):
+    assert main(["eval", "--n", "300"]) == 0
+    out = capsys.readouterr().out
+    assert "16.39" in out and "paper" in out and "within limits" in out
+    assert out.count("\n") > 10
+
+
+def test_train_tiny_via_cli_then_eval_it(tmp_path, capsys):
+    out = tmp_path / "tiny"
+    rc = main(["train", "--hidden", "4,4", "--epochs", "3", "--n-train", "400", "--n-val", "100",
+               "--lm-batch", "400", "--sampling", "joint", "--seed", "3", "--out", str(out), "--quiet"])
+    assert rc == 0
+    assert "wrote" in capsys.readouterr().out
+    model = load_model(out)
+    assert model.hidden_sizes == [4, 4]
+    assert model.metadata["method"] == "lm" and model.metadata["loss"] == "fk"
+    report = json.loads(out.with_suffix(".report.json").read_text())
+    assert report["epochs_run"] == 3 and report["config"]["seed"] == 3
+    assert main(["eval", "--model", str(out.with_suffix(".json")), "--n", "100", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["float"]["within_limits"] == 1.0
+
+
+def test_help_defaults_match_train_config():
+    cfg = TrainConfig()
+    for key, shown in cmd_train.HELP_DEFAULTS.items():
+        value = getattr(cfg, key)
+        if key == "hidden":
+            value = ",".join(map(str, value))
+        assert value == shown, key
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "--hidden", "10,x", "--out", "m"], "--hidden"),
+        (["eval", "--model", "/nonexistent/m.json"], "not found"),
+        (["eval", "--arm", "paper4dof-strict"], "trained for arm"),
+    ],
+)
+def test_bad_input_is_one_line(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and "Traceback" not in err
+
+
+def test_plot_writes_pngs(tmp_path, capsys):
+    assert main(["plot", "all", "--out", str(tmp_path), "--n", "300"]) == 0
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert names == ["error_hist.png", "error_map.png", "points.png", "workspace.png"]
+    for p in tmp_path.glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000

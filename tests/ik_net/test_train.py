@@ -1,0 +1,151 @@
+"""Training: the torch net mirrors IKModel, the LM math, and tiny real trainings that learn."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ik_net.arm import load_arm
+from ik_net.model import load_model
+from ik_net.nets import IKNet, build_net
+from ik_net.train import TrainConfig, Trainer, lm_solve, lm_update, train
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_arm("paper4dof")
+
+
+def _tiny(**kw) -> TrainConfig:
+    base = dict(hidden=[6, 6], n_train=1500, n_val=300, epochs=25, lm_batch=1500, max_fail=25, seed=1)
+    return TrainConfig(**(base | kw))
+
+
+def test_torch_net_and_ikmodel_agree_both_ways(arm):
+    net = build_net([5, 7], "tanh", np.array([-0.1, -0.1, 0.0]), np.array([0.3, 0.3, 0.3]),
+                    arm.lower_rad, arm.upper_rad, torch.Generator().manual_seed(0))
+    model = net.to_ikmodel(arm.name, arm.hash, {"note": "test"})
+    p = np.random.default_rng(0).uniform(-0.1, 0.3, size=(200, 3))
+    with torch.no_grad():
+        q_torch = net(torch.as_tensor(p)).numpy()
+        q_flat = net.forward_flat(net.flat_params(), torch.as_tensor(p)).numpy()
+    np.testing.assert_allclose(model.predict(p), q_torch, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(q_flat, q_torch, rtol=0, atol=1e-13)
+    back = IKNet.from_ikmodel(model)
+    np.testing.assert_array_equal(back.flat_params().numpy(), net.flat_params().numpy())
+    assert model.n_params == net.flat_params().numel() == 3 * 5 + 5 + 5 * 7 + 7 + 7 * 4 + 4
+
+
+def test_shipped_model_survives_conversion(arm):
+    model = load_model(None)
+    net = IKNet.from_ikmodel(model)
+    again = net.to_ikmodel(model.arm_name, model.arm_hash, model.metadata)
+    assert again.hash == model.hash
+
+
+@pytest.mark.parametrize("loss", ["fk", "joint"])
+def test_fast_jacobian_matches_jacrev(arm, loss):
+    tr = Trainer(arm, _tiny(loss=loss, n_train=64, n_val=8), progress=False)
+    theta = tr.net.flat_params() + 0.3 * torch.randn(tr.net.flat_params().numel(), dtype=torch.float64)
+    j_ref, e_ref = tr.obj.jacobian_jacrev(theta, tr.p_train, tr.q_train)
+    j_fast, e_fast = tr.obj.jacobian(theta, tr.p_train, tr.q_train)
+    assert j_fast.shape == (64 * (7 if loss == "fk" else 4), theta.numel())
+    torch.testing.assert_close(j_fast, j_ref, rtol=1e-10, atol=1e-10)
+    torch.testing.assert_close(e_fast, e_ref, rtol=0, atol=1e-12)
+
+
+def test_lm_step_solves_a_linear_least_squares_problem_in_one_step():
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(50, 4, generator=g, dtype=torch.float64)
+    b = torch.randn(50, generator=g, dtype=torch.float64)
+    theta = torch.zeros(4, dtype=torch.float64)
+    e = a @ theta - b  # residual; J = a
+    step = lm_solve(a.T @ a, a.T @ e, mu=1e-12)
+    exact = torch.linalg.lstsq(a, b.unsqueeze(1)).solution.squeeze(1)
+    torch.testing.assert_close(theta - step, exact, rtol=1e-9, atol=1e-9)
+    # a large mu turns it into a short gradient step: dw -> J^T e / mu
+    big = lm_solve(a.T @ a, a.T @ e, mu=1e8)
+    torch.testing.assert_close(big * 1e8, a.T @ e, rtol=1e-5, atol=1e-9)
+
+
+def test_lm_update_mu_schedule_on_rosenbrock():
+    cfg = TrainConfig()
+
+    def res(t):
+        return torch.stack([10 * (t[1] - t[0] ** 2), 1 - t[0]])
+
+    def perf(t):
+        return float(res(t).square().mean())
+
+    theta, mu = torch.tensor([-1.2, 1.0], dtype=torch.float64), cfg.mu
+    start = perf(theta)
+    for _ in range(100):
+        jac = torch.autograd.functional.jacobian(res, theta)
+        e = res(theta)
+        new_theta, new_perf, new_mu = lm_update(perf, theta, jac.T @ jac, jac.T @ e, perf(theta), mu, cfg)
+        if new_perf < perf(theta):
+            assert new_mu == pytest.approx(mu * cfg.mu_dec ** 1 * cfg.mu_inc ** round(np.log10(new_mu / (mu * cfg.mu_dec))))
+        theta, mu = new_theta, new_mu
+    assert start > 1.0
+    torch.testing.assert_close(theta, torch.tensor([1.0, 1.0], dtype=torch.float64), rtol=0, atol=1e-6)
+
+
+def test_lm_reports_failure_when_no_step_helps():
+    cfg = TrainConfig(mu_max=1e3)
+    theta = torch.zeros(2, dtype=torch.float64)
+    out, perf, mu = lm_update(lambda t: 1.0, theta, torch.eye(2, dtype=torch.float64),
+                              torch.ones(2, dtype=torch.float64), 1.0, 1e-3, cfg)
+    assert mu > cfg.mu_max and perf == 1.0 and torch.equal(out, theta)
+
+
+def test_tiny_lm_fk_training_cuts_the_error(arm):
+    model, report = train(arm, _tiny(), progress=False)
+    assert report["history"][0]["epoch"] == 0  # the untrained net
+    first, last = report["history"][0]["val_mean_mm"], report["val_mean_mm"]
+    assert last < 0.3 * first, (first, last)
+    assert last < 15.0
+    assert report["epochs_run"] > 0 and report["n_params"] == model.n_params
+    assert model.metadata["training"]["stop_reason"] in ("epochs", "max_fail")
+    assert arm.within_limits(model.predict(arm.fk(arm.home_rad)[None])).all()
+
+
+def test_tiny_adam_joint_training_cuts_the_error(arm):
+    cfg = _tiny(method="adam", loss="joint", epochs=6, adam_batch=64, lr=1e-2)
+    _, report = train(arm, cfg, progress=False)
+    assert report["history"][0]["epoch"] == 0  # the untrained net
+    assert report["best_val_loss"] < 0.5 * report["history"][0]["val_loss"]
+
+
+def test_same_seed_same_weights(arm):
+    cfg = _tiny(epochs=4)
+    a, _ = train(arm, cfg, progress=False)
+    b, _ = train(arm, cfg, progress=False)
+    assert a.hash == b.hash
+    c, _ = train(arm, _tiny(epochs=4, seed=2), progress=False)
+    assert c.hash != a.hash
+
+
+def test_interrupt_keeps_the_best_model_so_far(arm, monkeypatch):
+    tr = Trainer(arm, _tiny(epochs=50), progress=False)
+    real = tr.check_val
+
+    def check_val(epoch, *a, **kw):
+        if epoch == 6:
+            raise KeyboardInterrupt
+        return real(epoch, *a, **kw)
+
+    monkeypatch.setattr(tr, "check_val", check_val)
+    model, report = tr.run()
+    assert report["stop_reason"] == "interrupted"
+    assert 0 <= report["best_epoch"] <= 5
+    p = tr.p_val.numpy()
+    err = np.linalg.norm(arm.fk(model.predict(p)) - p, axis=1).mean() * 1e3
+    assert err == pytest.approx(report["val_mean_mm"], rel=1e-9)
+
+
+def test_bad_config_is_a_value_error(arm):
+    with pytest.raises(ValueError, match="method"):
+        train(arm, _tiny(method="sgd"), progress=False)
+    with pytest.raises(ValueError, match="loss"):
+        train(arm, _tiny(loss="l1"), progress=False)
