@@ -621,7 +621,7 @@ def engine_names() -> list[str]:
 
 def _per_target_count(eng: Engine, targets: np.ndarray, cfg: IkConfig) -> int:
     """How many targets the per-target loop runs per repeat: about budget_s worth, from a pilot."""
-    pilot = eng.prepare(targets[:3])
+    pilot = eng.prepare(targets[:2])
     t0 = time.perf_counter()
     for x in pilot:
         eng.call(x)

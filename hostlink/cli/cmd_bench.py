@@ -162,7 +162,7 @@ def run_ik(res, ctx: dict) -> None:
         n=ctx["n"],
         repeats=ctx["repeats"],
         budget_s=0.05 if ctx["quick"] else 1.0,
-        min_per_target=3 if ctx["quick"] else 20,
+        min_per_target=2 if ctx["quick"] else 20,
         max_per_target_batchable=100 if ctx["quick"] else 2_000,
         quick=ctx["quick"],
     )
@@ -325,12 +325,17 @@ def _time_to_accuracy(arm, config: dict, goal_mm: float, res) -> None:
 
 
 def _tiny_train(arm, res) -> None:
+    import torch
+
     from ik_net.train import TrainConfig
 
     cfg = TrainConfig(method="lm", loss="fk", hidden=[10, 10, 10, 10], epochs=6, n_train=600, n_val=200,
-                      lm_batch=600, max_fail=50, time_limit_s=15.0)
+                      lm_batch=600, max_fail=50, time_limit_s=15.0, sampling="joint")
     t0 = time.perf_counter()
     trainer = _timed_trainer(arm, cfg, None)
+    # One thread for the tiny run: Trainer's 2-thread setting makes a small LM epoch ~10x
+    # slower on this 2-core machine whenever the other core is busy (the full run keeps it).
+    torch.set_num_threads(1)
     trainer.run()
     wall = time.perf_counter() - t0
     epochs = max(int(trainer.state.epochs_run), 1)
@@ -339,7 +344,7 @@ def _tiny_train(arm, res) -> None:
     res.put("train.tiny.epoch_ms", 1e3 * wall / epochs)
     res.put("train.tiny.first_val_mean_mm", float(trainer.first_val_mm))
     res.put("train.tiny.last_val_mean_mm", float(trainer.last_val_mm))
-    res.notes["train.tiny"] = "LM, fk loss, 10-10-10-10, 600 points, 6 epochs (shows the error falling)"
+    res.notes["train.tiny"] = "LM, fk loss, 10-10-10-10, 600 joint-uniform points, 6 epochs, 1 torch thread (shows the error falling)"
 
 
 SECTION_RUNNERS = {"ik": run_ik, "firmware": run_firmware, "sim": run_sim, "link": run_link, "train": run_train}
