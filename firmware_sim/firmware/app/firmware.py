@@ -296,22 +296,39 @@ class Firmware:
     def _servo_task(self) -> None:
         self._read_feedback()
         state = self.state
+        if (DISARMED_STATES >> state) & 1:
+            if state == P.STATE_IDLE:
+                self._track_measured()
+            elif state == P.STATE_FAULT:
+                self._check_can()
+            return  # FAULT holds the last pulses; IDLE/ESTOP outputs are off
+        # following error: the setpoint already on the pins vs the potentiometers
+        if not self.dry_run:
+            cmd = self.cmd_mdeg
+            meas = self.meas_mdeg
+            worst = 0
+            for j in range(N_JOINTS):
+                e = cmd[j] - meas[j]
+                if e < 0:
+                    e = -e
+                if e > worst:
+                    worst = e
+            if worst > self.following_error_mdeg:
+                self.following_count += 1
+                if self.following_count >= FOLLOWING_FRAMES:
+                    self._enter_fault(P.FAULT_BIT_FOLLOWING_ERROR)
+                    return
+            else:
+                self.following_count = 0
         if state == P.STATE_MOVING or state == P.STATE_HOLD:
             if self.linear is not None:
                 self._linear_step()
             elif not self.traj.step() and state == P.STATE_MOVING:
                 self.state = P.STATE_HOLD
-        elif (DISARMED_STATES >> state) & 1:
-            if state == P.STATE_IDLE:
-                self._track_measured()
-            if state == P.STATE_FAULT:
-                self._check_can()
-            return  # FAULT holds the last pulses; IDLE/ESTOP outputs are off
         traj = self.traj
         cmd = self.cmd_mdeg
         pulses = self.pulses_us
         pwm = self.hal.pwm
-        worst = 0
         for j in range(N_JOINTS):
             c = clamp(traj.position_mdeg(j), self.lower[j], self.upper[j])
             cmd[j] = c
@@ -324,19 +341,6 @@ class Firmware:
                 p = last - s
             pulses[j] = p
             pwm.set_pulse_us(j, p)
-            e = c - self.meas_mdeg[j]
-            if e < 0:
-                e = -e
-            if e > worst:
-                worst = e
-        if not self.dry_run:
-            if worst > self.following_error_mdeg:
-                self.following_count += 1
-                if self.following_count >= FOLLOWING_FRAMES:
-                    self._enter_fault(P.FAULT_BIT_FOLLOWING_ERROR)
-                    return
-            else:
-                self.following_count = 0
         self._check_can()
 
     def _check_can(self) -> None:
