@@ -745,7 +745,7 @@ def ik_table(res: Results, engines: dict[str, Engine]) -> tuple[str, list[str], 
     return title, header, rows
 
 
-def run_firmware_cost(arm_name: str, n: int, core_hz: int, tick_hz: int, res: Results) -> None:
+def run_firmware_cost(arm_name: str, n: int, core_hz: int, tick_hz: int, res: Results, callgrind: bool = False) -> None:
     """Estimated Cortex-M4 cycles per firmware IK solve (IkSolver.cycles, from the cost model in
     ik_net/cost_model.py) on the bench targets, and per 1 kHz control tick.
 
@@ -778,6 +778,56 @@ def run_firmware_cost(arm_name: str, n: int, core_hz: int, tick_hz: int, res: Re
     res.put("firmware.tick_share_pct", 100.0 * tick * tick_hz / core_hz)
     res.put("firmware.solve_mean_at_core_us", float(cycles.mean()) * 1e6 / core_hz)
     res.notes["firmware"] = f"Cortex-M4 at {core_hz / 1e6:g} MHz, {tick_hz} Hz tick, worst solve + tick overhead"
+    if callgrind:
+        try:
+            res.put("firmware.c_twin_x86_instructions_n", c_twin_instructions(arm_name, targets[:200]))
+        except Skip as exc:
+            res.skip("firmware.c_twin_x86_instructions_n", str(exc))
+    else:
+        res.skip("firmware.c_twin_x86_instructions_n", "callgrind count only in the full run")
+
+
+CALLGRIND_DRIVER = r"""
+#include <stdint.h>
+#include <stdio.h>
+#include "armik.h"
+int main(void) {
+    int32_t t[3], j[4];
+    long n = 0, acc = 0;
+    while (scanf("%d %d %d", &t[0], &t[1], &t[2]) == 3) { acc += armik_solve(t, j) + j[0]; n++; }
+    printf("%ld %ld\n", n, acc);
+    return 0;
+}
+"""
+
+
+def c_twin_instructions(arm_name: str, targets: np.ndarray) -> float:
+    """x86-64 instructions per armik_solve (cc -O2), counted by valgrind's callgrind inside
+    armik_solve only (--toggle-collect), averaged over the targets."""
+    valgrind = shutil.which("valgrind")
+    if valgrind is None:
+        raise Skip("valgrind not installed")
+    lib = build_c_twin(arm_name)
+    src_dir = lib.parent
+    exe = src_dir / "callgrind_driver"
+    if not exe.exists():
+        (src_dir / "driver.c").write_text(CALLGRIND_DRIVER)
+        cc = shutil.which(os.environ.get("CC", "cc")) or "cc"
+        cmd = [cc, "-std=c99", "-O2", "-I", str(src_dir), "-o", str(exe), str(src_dir / "driver.c"), str(src_dir / "armik.c")]
+        built = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        if built.returncode != 0:
+            raise Skip(f"compiling the callgrind driver failed: {built.stderr.strip()[:200]}")
+    with tempfile.TemporaryDirectory(prefix="callgrind_") as tmp:
+        out = Path(tmp) / "cg.out"
+        feed = "\n".join(f"{a} {b} {c}" for a, b, c in targets) + "\n"
+        cmd = [valgrind, "--tool=callgrind", f"--callgrind-out-file={out}", "--toggle-collect=armik_solve", str(exe)]
+        proc = subprocess.run(cmd, input=feed, capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0 or not out.exists():
+            raise Skip(f"callgrind failed: {proc.stderr.strip().splitlines()[-1:]}")
+        for line in out.read_text().splitlines():
+            if line.startswith(("summary:", "totals:")):
+                return int(line.split()[1]) / len(targets)
+    raise Skip("callgrind wrote no totals")
 
 
 def _tick_overhead_cycles() -> int | None:

@@ -173,7 +173,7 @@ def run_ik(res, ctx: dict) -> None:
 def run_firmware(res, ctx: dict) -> None:
     from tools.bench_ik import run_firmware_cost
 
-    run_firmware_cost(ctx["args"].arm, 50 if ctx["quick"] else 1_000, CORE_HZ, TICK_HZ, res)
+    run_firmware_cost(ctx["args"].arm, 50 if ctx["quick"] else 1_000, CORE_HZ, TICK_HZ, res, callgrind=not ctx["quick"])
 
 
 # tools/bench_sim.py's per-plant fields -> our key names (unit in the name), by kind.
