@@ -52,14 +52,17 @@ def cycles(ops: Counter) -> int:
 
 
 def tanh_ops() -> Counter:
-    # sat (2 cmp), abs (cmp + neg), idx shift, end check, 2 loads, sub, mask, mul, round shift
-    # (add + shift), add, conditional negate
-    return Counter(alu=10, branch=3, lookup=1, mul=1)
+    # SSAT-style clamp (2), branch-free abs (2), index shift and mask (2), end-of-table test
+    # (branch), two loads (lookup), subtract, multiply, round shift (2), add, conditional
+    # negate (2, IT block)
+    return Counter(alu=12, branch=1, lookup=1, mul=1)
 
 
 def neuron_ops(n_in: int) -> Counter:
-    # bias load + shift into the accumulator, n_in MACs, 64-bit round shift, sat32, tanh, store
-    return Counter(mac=n_in, load=2, alu=8, branch=1) + tanh_ops()
+    # bias load + 64-bit shift into the accumulator (3), n_in MACs, 64-bit round shift
+    # (ADDS/ADC + two shifts + ORR: 5), saturation to int32 (compare high word: 3 + branch),
+    # tanh, store
+    return Counter(mac=n_in, load=2, alu=12, branch=1) + tanh_ops()
 
 
 def network_ops(layer_sizes: tuple[int, ...]) -> Counter:
@@ -98,7 +101,7 @@ def step_ops() -> Counter:
     limit checks, clamping."""
     ops = Counter(alu=3 * 2)  # error components (64-bit subtract)
     ops += Counter(mul=4, alu=2 * 4 + 6, branch=3)  # rotate into (r, t), round shifts, clamps
-    ops += Counter(mul64=2, div64=1, alu=6, branch=2)  # yaw DLS and clamp
+    ops += Counter(mul=2, mul64=2, div32=1, alu=12, branch=2)  # yaw: r^2 + l^2, CLZ, recip, step
     ops += Counter(alu=6 * 2 + 6 * 4)  # suffix sums and round shifts of the Jacobian
     ops += Counter(alu=4 * 3, branch=4 * 2)  # apply steps, clamp to limits
     ops += Counter(call=1, branch=2)  # loop control, stop test (3 squares + compare)
@@ -111,7 +114,7 @@ def solve_ops() -> Counter:
     ops = Counter(mul=9, alu=9)  # J J^T (3 columns x 3 entries, int64 accumulate)
     ops += Counter(mul64=2, alu=4)  # det (products of values up to 2^30: SMULL)
     ops += Counter(mul64=4, alu=4)  # adj(A) e
-    ops += Counter(div64=2, branch=1)  # y0, y1
+    ops += Counter(div32=1, alu=8, mul64=2, branch=1)  # recip_q30 (CLZ, shift, SDIV), y0, y1
     ops += Counter(mul64=6, alu=3 * 6, mul=3, branch=3 * 2)  # J^T y, sat, rad->mdeg, clamp
     ops += Counter(alu=3 * 4, branch=3 * 2)  # freeze test per column
     return ops

@@ -79,8 +79,8 @@ def constants(ft: FixedTables) -> dict[str, object]:
         "IN_MID_UM": ft.in_mid_um,
         "IN_MULT": ft.in_mult,
         "IN_SHIFT": ft.in_shift,
-        "W_FRAC": tuple(layer.w_q.frac for layer in ft.layers),
-        "B_FRAC": tuple(layer.b_q.frac for layer in ft.layers),
+        "W_FRAC": tuple(tuple(q.frac for q in layer.w_q) for layer in ft.layers),
+        "B_FRAC": tuple(tuple(q.frac for q in layer.b_q) for layer in ft.layers),
         "B_LSHIFT": tuple(layer.b_lshift for layer in ft.layers),
         "ACC_RSHIFT": tuple(layer.acc_rshift for layer in ft.layers),
         "W": tuple(layer.w for layer in ft.layers),
@@ -115,10 +115,12 @@ def header_lines(ft: FixedTables) -> list[str]:
         f"          IN_MID_UM={ft.in_mid_um} IN_MULT={ft.in_mult} IN_SHIFT={ft.in_shift}",
     ]
     for k, layer in enumerate(ft.layers):
+        wq = sorted({q.name for q in layer.w_q}, key=lambda n: -int(n.split(".")[1]))
+        bq = sorted({q.name for q in layer.b_q}, key=lambda n: -int(n.split(".")[1]))
         lines.append(
-            f"  layer {k} {layer.n_in}->{layer.n_out}: w {layer.w_q.name} (max err {layer.w_max_err:.2e}), "
-            f"b {layer.b_q.name} (max err {layer.b_max_err:.2e}) << {layer.b_lshift}, "
-            f"x {layer.x_q.name}, acc Q{layer.acc_frac} >> {layer.acc_rshift} -> Q{PRE_FRAC}"
+            f"  layer {k} {layer.n_in}->{layer.n_out}, x {layer.x_q.name}: w {'/'.join(wq)} per row "
+            f"(max err {layer.w_max_err:.2e}), b {'/'.join(bq)} (max err {layer.b_max_err:.2e}), "
+            f"acc Q{min(layer.acc_frac)}..Q{max(layer.acc_frac)} -> Q{PRE_FRAC}"
         )
     lines += [
         f"  tanh    Q{31 - TANH_IN_FRAC}.{TANH_IN_FRAC} int32 -> Q0.{TANH_OUT_FRAC} int16: {TANH_SEGMENTS} segments on [0, 8) "
@@ -170,6 +172,108 @@ def export_python(model_path: str | Path | None = None, arm: Arm | None = None, 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render_python(ft))
     return path, ft
+
+
+def arm_namespace(arm: Arm) -> types.SimpleNamespace:
+    """The arm's firmware integer constants (as firmware_sim/generated/arm_<name>.py has them)."""
+    from ik_net.export_arm import arm_constants
+
+    return types.SimpleNamespace(**arm_constants(arm))
+
+
+def _c_array(ctype: str, name: str, values, per_line: int = 12) -> str:
+    vals = [str(int(v)) for v in values]
+    rows = [", ".join(vals[i : i + per_line]) for i in range(0, len(vals), per_line)]
+    return f"static const {ctype} {name}[{len(vals)}] = {{\n    " + ",\n    ".join(rows) + "\n};"
+
+
+def _c_int64(v: int) -> str:
+    return f"((int64_t){int(v)}LL)"
+
+
+def render_c(ft: FixedTables, arm: Arm) -> tuple[str, str]:
+    """(armik.h, armik.c) for the tables and the arm (the same algorithm as the firmware)."""
+    from firmware_sim.firmware.ik import fixed, refine, trig
+    from firmware_sim.firmware.ik.kin import arm_geom
+
+    g = arm_geom(arm_namespace(arm))
+    c = constants(ft)
+    n_layers = len(ft.layers)
+    parts = ["typedef struct {\n    int n_in, n_out;\n    const int16_t *w, *b;\n    const int8_t *b_lshift, *acc_rshift;\n} layer_t;", ""]
+    for k, layer in enumerate(ft.layers):
+        parts.append(f"/* layer {k}: {layer.n_in} -> {layer.n_out}, weights Q formats per row: "
+                     f"{', '.join(q.name for q in layer.w_q)} */")
+        parts.append(_c_array("int16_t", f"W_{k}", layer.w))
+        parts.append(_c_array("int16_t", f"B_{k}", layer.b))
+        parts.append(_c_array("int8_t", f"BL_{k}", layer.b_lshift))
+        parts.append(_c_array("int8_t", f"RS_{k}", layer.acc_rshift))
+    rows = ", ".join(f"{{{ly.n_in}, {ly.n_out}, W_{k}, B_{k}, BL_{k}, RS_{k}}}" for k, ly in enumerate(ft.layers))
+    parts.append(f"static const layer_t LAYERS[{n_layers}] = {{{rows}}};")
+    defines = {
+        "N_LAYERS": n_layers,
+        "MAX_WIDTH": max(ft.layer_sizes),
+        "RECIP_BITS": fixed.RECIP_BITS,
+        "TANH_IN_MAX_Q12": 8 << 12,
+        "TANH_SEG_SHIFT": ft.tanh_seg_shift,
+        "TANH_ENTRIES": len(ft.tanh_table_q15),
+        "SIN_ENTRIES": len(ft.sin_table_q30),
+        "SIN_FRAC_BITS": 30 - SIN_SEG_BITS,
+        "MDEG_TO_BAM_MULT": _c_int64(trig.MDEG_TO_BAM_MULT),
+        "MDEG_TO_BAM_SHIFT": trig.MDEG_TO_BAM_SHIFT,
+        "A1_UM": _c_int64(g.a1_um),
+        "D1_UM": _c_int64(g.d1_um),
+        "SGN": g.sgn,
+        "JAC_SHIFT": g.jac_shift,
+        "RAD_TO_MDEG": _c_int64(refine.RAD_TO_MDEG),
+        "Y_FRAC": refine.Y_FRAC,
+        "YAW_FRAC": refine.YAW_FRAC,
+        "S_MAX": _c_int64(refine.S_MAX),
+    }
+    for key in ("MAX_STEPS", "MAX_STEPS_SLOW", "MAX_STEPS_PITCH", "STOP_UM2", "REACH_TOL_UM", "E_MAX_UM",
+                "MAX_STEP_MDEG", "LAMBDA2_J", "LAMBDA2_YAW_UM2", "TARGET_LIMIT_UM",
+                "CYCLES_BASE", "CYCLES_NETWORK", "CYCLES_FK", "CYCLES_STEP", "CYCLES_SOLVE"):
+        defines[key] = _c_int64(c[key]) if key in ("LAMBDA2_J", "LAMBDA2_YAW_UM2", "E_MAX_UM", "TARGET_LIMIT_UM", "STOP_UM2") else c[key]
+    parts.append("")
+    parts += [f"#define {k} {v}" for k, v in defines.items() if k != "REACH_TOL_UM"]
+    parts.append("")
+    parts.append(_c_array("int32_t", "IN_MID_UM", ft.in_mid_um))
+    parts.append(_c_array("int64_t", "IN_MULT", ft.in_mult))
+    parts.append(_c_array("int8_t", "IN_SHIFT", ft.in_shift))
+    parts.append(_c_array("int32_t", "OUT_LOWER_MDEG", ft.out_lower_mdeg))
+    parts.append(_c_array("int32_t", "OUT_RANGE_MDEG", ft.out_range_mdeg))
+    parts.append(_c_array("int16_t", "TANH_TABLE_Q15", ft.tanh_table_q15))
+    parts.append(_c_array("int32_t", "SIN_TABLE_Q30", ft.sin_table_q30, per_line=6))
+    parts.append(_c_array("int32_t", "OFF_MDEG", g.off_mdeg))
+    parts.append(_c_array("int32_t", "LINK_A_UM", g.a_um))
+    parts.append(_c_array("int32_t", "LOWER_MDEG", g.lower_mdeg))
+    parts.append(_c_array("int32_t", "UPPER_MDEG", g.upper_mdeg))
+    subst = {
+        "@MODEL_FILE@": ft.model_file or "an in-memory model",
+        "@MODEL_HASH@": ft.model_hash,
+        "@ARM_HASH@": ft.arm_hash,
+        "@ARM_NAME@": ft.arm_name,
+        "@REACH_TOL_UM@": str(ft.refine.REACH_TOL_UM),
+        "@HEADER_LINES@": "\n".join((" * " + ln).rstrip() for ln in header_lines(ft)),
+        "@CONSTANTS@": "\n".join(parts),
+    }
+    h = (C_TWIN_DIR / "armik.h.in").read_text()
+    src = (C_TWIN_DIR / "armik.c.in").read_text()
+    for key, value in subst.items():
+        h = h.replace(key, value)
+        src = src.replace(key, value)
+    return h, src
+
+
+def export_c(out_dir: str | Path, model_path: str | Path | None = None, arm: Arm | None = None) -> tuple[list[Path], FixedTables]:
+    model = load_model(model_path)
+    arm = arm if arm is not None else load_arm(model.arm_name)
+    ft = make_tables(model, arm, model_display_path(model_path))
+    h, src = render_c(ft, arm)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "armik.h").write_text(h)
+    (out / "armik.c").write_text(src)
+    return [out / "armik.h", out / "armik.c"], ft
 
 
 def main(argv: list[str]) -> int:

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_sim.firmware.ik.fixed import RECIP_BITS
 from firmware_sim.firmware.ik.kin import ArmGeom, arm_geom
-from firmware_sim.firmware.ik.refine import RAD_TO_MDEG, S_MAX, Y_FRAC
+from firmware_sim.firmware.ik.refine import RAD_TO_MDEG, S_MAX, Y_FRAC, YAW_FRAC
 from firmware_sim.firmware.ik.trig import MDEG_TO_BAM_MULT, MDEG_TO_BAM_SHIFT, QUARTER_BAM
 
 I64 = np.int64
@@ -36,6 +37,20 @@ def div_trunc(num: np.ndarray, den: np.ndarray) -> np.ndarray:
     """fixed.div_trunc: C division, truncating toward zero."""
     q = np.abs(num) // np.abs(den)
     return np.where((num >= 0) == (den >= 0), q, -q)
+
+
+def bit_length(x: np.ndarray) -> np.ndarray:
+    """int.bit_length of non-negative int64 values (float estimate, corrected exactly)."""
+    b = np.frexp(x.astype(np.float64))[1].astype(I64)  # may be one too high near 2^k
+    b = np.where((b > 0) & ((x >> np.maximum(b - 1, 0)) == 0), b - 1, b)
+    return np.where((x >> b) != 0, b + 1, b)
+
+
+def recip_q30(den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """fixed.recip_q30."""
+    s = np.maximum(bit_length(den) - RECIP_BITS, 0)
+    d = np.maximum(den >> s, 1)
+    return (1 << 30) // d, s
 
 
 def tanh_q12_to_q15_vec(x: np.ndarray, table: np.ndarray, seg_shift: int) -> np.ndarray:
@@ -112,9 +127,29 @@ class VecSolver:
             np.asarray(tables.W[k], dtype=np.float64).reshape(sizes[k + 1], sizes[k]).T.copy()
             for k in range(len(sizes) - 1)
         ]
-        self.b = [np.asarray(tables.B[k], dtype=I64) << tables.B_LSHIFT[k] for k in range(len(sizes) - 1)]
+        self.b = [
+            np.asarray(tables.B[k], dtype=I64) << np.asarray(tables.B_LSHIFT[k], dtype=I64)
+            for k in range(len(sizes) - 1)
+        ]
+        self.rshift = [np.asarray(tables.ACC_RSHIFT[k], dtype=I64) for k in range(len(sizes) - 1)]
+        self.rhalf = [np.where(r > 0, np.left_shift(1, np.maximum(r - 1, 0)), 0) for r in self.rshift]
         self.lower = np.asarray(self.g.lower_mdeg, dtype=I64)
         self.upper = np.asarray(self.g.upper_mdeg, dtype=I64)
+        # Speed: the kernels are pure functions of a bounded integer input, so tabulate them
+        # once over their whole domain (same bits by construction): tanh over every clamped
+        # Q12 input, sin/cos over every mdeg angle the FK can form inside the limits.
+        lim = 8 << 12
+        self._tanh_off = lim
+        self._tanh_full = tanh_q12_to_q15_vec(np.arange(-lim, lim + 1, dtype=I64), self.tanh, tables.TANH_SEG_SHIFT)
+        g = self.g
+        lo_c = np.cumsum([g.lower_mdeg[k] + g.off_mdeg[k] for k in range(1, 4)])
+        hi_c = np.cumsum([g.upper_mdeg[k] + g.off_mdeg[k] for k in range(1, 4)])
+        a_min = int(min(g.lower_mdeg[0] + g.off_mdeg[0], lo_c.min(), 0))
+        a_max = int(max(g.upper_mdeg[0] + g.off_mdeg[0], hi_c.max(), 0))
+        bam = mdeg_to_bam_vec(np.arange(a_min, a_max + 1, dtype=I64))
+        self._ang_off = -a_min
+        self._sin_full = sin_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS)
+        self._cos_full = cos_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS)
 
     # -- network (nn.network_mdeg) -----------------------------------------------------------
     def network_mdeg(self, target_um: np.ndarray) -> np.ndarray:
@@ -126,164 +161,242 @@ class VecSolver:
         x = np.clip(x, -32768, 32767)
         for k in range(len(self.w)):
             acc = (x.astype(np.float64) @ self.w[k]).astype(I64) + self.b[k]
-            pre = np.clip(round_shift(acc, t.ACC_RSHIFT[k]), INT32_MIN, INT32_MAX)
-            x = tanh_q12_to_q15_vec(pre, self.tanh, t.TANH_SEG_SHIFT)
+            # sat32 then the tanh clamp to [-8, 8] in Q12 == one clamp to the tanh domain
+            pre = np.minimum(np.maximum((acc + self.rhalf[k]) >> self.rshift[k], -self._tanh_off), self._tanh_off)
+            x = self._tanh_full[pre + self._tanh_off]
         lo = np.asarray(t.OUT_LOWER_MDEG, dtype=I64)
         rng = np.asarray(t.OUT_RANGE_MDEG, dtype=I64)
         return lo + round_shift((x + 32768) * rng, 16)
 
-    # -- FK (kin.fk_parts) -------------------------------------------------------------------
-    def fk(self, q: np.ndarray) -> VecFk:
-        g, tab, bits = self.g, self.sin, self.t.SIN_SEG_BITS
-        yaw = mdeg_to_bam_vec(q[:, 0] + g.off_mdeg[0])
-        cy = cos_bam_q30_vec(yaw, tab, bits)
-        sy = sin_bam_q30_vec(yaw, tab, bits)
-        c = np.zeros(len(q), dtype=I64)
-        ac = np.empty((len(q), 3), dtype=I64)
-        as_ = np.empty((len(q), 3), dtype=I64)
-        for k in range(3):
-            c = c + q[:, k + 1] + g.off_mdeg[k + 1]
-            bam = mdeg_to_bam_vec(c)
-            ac[:, k] = g.a_um[k] * cos_bam_q30_vec(bam, tab, bits)
-            as_[:, k] = g.a_um[k] * sin_bam_q30_vec(bam, tab, bits)
-        r_q30 = (g.a1_um << 30) + ac[:, 0] + ac[:, 1] + ac[:, 2]
-        h_q30 = as_[:, 0] + as_[:, 1] + as_[:, 2]
-        r_q8 = round_shift(r_q30, 22)
+    # -- FK (kin.fk_parts), struct of arrays ------------------------------------------------
+    def fk_cols(self, q0, q1, q2, q3) -> VecFk:
+        g, off = self.g, self._ang_off  # joints are inside the limits: angles are in the table
+        yaw = q0 + (g.off_mdeg[0] + off)
+        cy = self._cos_full[yaw]
+        sy = self._sin_full[yaw]
+        c1 = q1 + (g.off_mdeg[1] + off)
+        c2 = c1 + q2 + g.off_mdeg[2]
+        c3 = c2 + q3 + g.off_mdeg[3]
+        a = g.a_um
+        ac = (a[0] * self._cos_full[c1], a[1] * self._cos_full[c2], a[2] * self._cos_full[c3])
+        as_ = (a[0] * self._sin_full[c1], a[1] * self._sin_full[c2], a[2] * self._sin_full[c3])
+        r_q30 = ac[0] + ac[1] + ac[2] + (g.a1_um << 30)
+        h_q30 = as_[0] + as_[1] + as_[2]
+        r_q8 = (r_q30 + (1 << 21)) >> 22
         return VecFk(
-            x=round_shift(r_q8 * cy, 38),
-            y=round_shift(r_q8 * sy, 38),
-            z=g.d1_um + g.sgn * round_shift(h_q30, 30),
-            r=round_shift(r_q30, 30),
+            x=(r_q8 * cy + (1 << 37)) >> 38,
+            y=(r_q8 * sy + (1 << 37)) >> 38,
+            z=g.d1_um + g.sgn * ((h_q30 + (1 << 29)) >> 30),
+            r=(r_q30 + (1 << 29)) >> 30,
             cy=cy,
             sy=sy,
-            c3=c,
+            c3=c3 - off,
             ac=ac,
             as_=as_,
         )
 
     def fk_um(self, joints_mdeg: np.ndarray) -> np.ndarray:
         q = np.clip(np.asarray(joints_mdeg, dtype=I64).reshape(-1, 4), self.lower, self.upper)
-        p = self.fk(q)
+        p = self.fk_cols(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
         return np.stack([p.x, p.y, p.z], axis=1)
 
     # -- refinement (refine.refine_step) -----------------------------------------------------
     def _planar(self, jr, jh, active, e_r, e_h):
+        """refine.planar_step_mdeg; jr, jh, active: lists of column arrays."""
         t, js = self.t, self.g.jac_shift
-        jra, jha = jr * active, jh * active
-        a00 = t.LAMBDA2_J + (jra * jra).sum(axis=1)
-        a01 = (jra * jha).sum(axis=1)
-        a11 = t.LAMBDA2_J + (jha * jha).sum(axis=1)
-        det = a00 * a11 - a01 * a01
-        den = np.maximum(det >> Y_FRAC, 1)
-        y0 = div_trunc(a11 * e_r - a01 * e_h, den)
-        y1 = div_trunc(a00 * e_h - a01 * e_r, den)
-        s = np.clip(jr * y0[:, None] + jh * y1[:, None], -S_MAX, S_MAX)
-        dq = np.clip(round_shift(s * RAD_TO_MDEG, Y_FRAC + js), -t.MAX_STEP_MDEG, t.MAX_STEP_MDEG)
-        return np.where(active, dq, 0)
+        a00 = np.full(len(e_r), t.LAMBDA2_J, dtype=I64)
+        a01 = np.zeros(len(e_r), dtype=I64)
+        a11 = a00.copy()
+        for k in range(len(jr)):
+            r_k = jr[k] * active[k]
+            h_k = jh[k] * active[k]
+            a00 += r_k * r_k
+            a01 += r_k * h_k
+            a11 += h_k * h_k
+        inv, sh = recip_q30(a00 * a11 - a01 * a01)
+        sh = 30 + sh - Y_FRAC
+        y0 = ((a11 * e_r - a01 * e_h) * inv) >> sh
+        y1 = ((a00 * e_h - a01 * e_r) * inv) >> sh
+        m, half, shift = t.MAX_STEP_MDEG, 1 << (Y_FRAC + js - 1), Y_FRAC + js
+        out = []
+        for k in range(len(jr)):
+            s_k = np.minimum(np.maximum(jr[k] * y0 + jh[k] * y1, -S_MAX), S_MAX)
+            d = np.minimum(np.maximum((s_k * RAD_TO_MDEG + half) >> shift, -m), m)
+            out.append(d * active[k])
+        return out
 
-    def _step(self, q, p: VecFk, target, c3_target):
+    def _step(self, q, p: VecFk, tx, ty, tz, c3_target):
+        """One step for the columns q = [q0, q1, q2, q3] (updated in place); returns solves."""
         t, g = self.t, self.g
         e_max, max_step = t.E_MAX_UM, t.MAX_STEP_MDEG
-        ex, ey, ez = target[:, 0] - p.x, target[:, 1] - p.y, target[:, 2] - p.z
-        e_r = np.clip(round_shift(ex * p.cy + ey * p.sy, 30), -e_max, e_max)
-        e_t = np.clip(round_shift(ey * p.cy - ex * p.sy, 30), -e_max, e_max)
-        e_h = np.clip(g.sgn * ez, -e_max, e_max)
-        lo, hi = self.lower, self.upper
-        num = p.r * e_t * RAD_TO_MDEG
-        den = p.r * p.r + t.LAMBDA2_YAW_UM2
-        d1 = np.clip(div_trunc(num, den), -max_step, max_step)
-        q[:, 0] = np.clip(q[:, 0] + d1, lo[0], hi[0])
+        ex, ey, ez = tx - p.x, ty - p.y, tz - p.z
+        e_r = np.minimum(np.maximum((ex * p.cy + ey * p.sy + (1 << 29)) >> 30, -e_max), e_max)
+        e_t = np.minimum(np.maximum((ey * p.cy - ex * p.sy + (1 << 29)) >> 30, -e_max), e_max)
+        e_h = np.minimum(np.maximum(g.sgn * ez, -e_max), e_max)
+        lo, hi = g.lower_mdeg, g.upper_mdeg
+        inv, sh = recip_q30(p.r * p.r + t.LAMBDA2_YAW_UM2)
+        dt_q20 = (p.r * e_t * inv) >> (30 + sh - YAW_FRAC)
+        d1 = np.minimum(np.maximum(round_shift(dt_q20 * RAD_TO_MDEG, YAW_FRAC), -max_step), max_step)
+        q[0] = np.minimum(np.maximum(q[0] + d1, lo[0]), hi[0])
         n = 2 if c3_target is not None else 3
-        shift = 30 + g.jac_shift
-        suf_s = np.cumsum(p.as_[:, n - 1 :: -1], axis=1)[:, ::-1]  # sum_{j>=k, j<n}
-        suf_c = np.cumsum(p.ac[:, n - 1 :: -1], axis=1)[:, ::-1]
-        jr = -round_shift(suf_s, shift)
-        jh = round_shift(suf_c, shift)
-        active = np.ones((len(q), n), dtype=bool)
-        solves = np.zeros(len(q), dtype=I64)
-        dq = np.zeros((len(q), n), dtype=I64)
-        todo = np.arange(len(q))
-        qj = q[:, 1 : n + 1]
-        while len(todo):
-            d = self._planar(jr[todo], jh[todo], active[todo], e_r[todo], e_h[todo])
-            solves[todo] += 1
-            qt = qj[todo]
-            push = active[todo] & (((qt <= lo[1 : n + 1]) & (d < 0)) | ((qt >= hi[1 : n + 1]) & (d > 0)))
-            pushed = push.any(axis=1)
-            dq[todo] = d
-            act = active[todo] & ~push
-            active[todo] = act
-            none_left = pushed & ~act.any(axis=1)
-            dq[todo[none_left]] = 0
-            todo = todo[pushed & ~none_left]
-        q[:, 1 : n + 1] = np.clip(qj + dq, lo[1 : n + 1], hi[1 : n + 1])
+        shift, half = 30 + g.jac_shift, 1 << (29 + g.jac_shift)
+        s_sum = p.as_[n - 1]
+        c_sum = p.ac[n - 1]
+        jr, jh = [None] * n, [None] * n
+        for k in range(n - 1, -1, -1):  # suffix sums over the links k..n-1
+            if k < n - 1:
+                s_sum = s_sum + p.as_[k]
+                c_sum = c_sum + p.ac[k]
+            jr[k] = -((s_sum + half) >> shift)
+            jh[k] = (c_sum + half) >> shift
+        m = len(e_r)
+        active = [np.ones(m, dtype=bool) for _ in range(n)]
+        dq = self._planar(jr, jh, active, e_r, e_h)
+        solves = np.ones(m, dtype=I64)
+        push = [((q[k + 1] <= lo[k + 1]) & (dq[k] < 0)) | ((q[k + 1] >= hi[k + 1]) & (dq[k] > 0)) for k in range(n)]
+        pushed = np.logical_or.reduce(push)
+        todo = np.flatnonzero(pushed)
+        if len(todo):  # rare: a joint on a limit pushed outward; freeze it and re-solve those
+            act = [active[k][todo] & ~push[k][todo] for k in range(n)]
+            d_sub = [dq[k][todo] for k in range(n)]
+            q_sub = [q[k + 1][todo] for k in range(n)]
+            jr_s, jh_s = [c[todo] for c in jr], [c[todo] for c in jh]
+            er_s, eh_s = e_r[todo], e_h[todo]
+            live = np.arange(len(todo))
+            while len(live):
+                any_left = np.logical_or.reduce([a[live] for a in act])
+                for k in range(n):  # none left: no step at all
+                    d_sub[k][live[~any_left]] = 0
+                live = live[any_left]
+                if not len(live):
+                    break
+                d = self._planar([c[live] for c in jr_s], [c[live] for c in jh_s], [a[live] for a in act], er_s[live], eh_s[live])
+                solves[todo[live]] += 1
+                pk = [
+                    act[k][live] & (((q_sub[k][live] <= lo[k + 1]) & (d[k] < 0)) | ((q_sub[k][live] >= hi[k + 1]) & (d[k] > 0)))
+                    for k in range(n)
+                ]
+                for k in range(n):
+                    d_sub[k][live] = d[k]
+                    act[k][live] &= ~pk[k]
+                live = live[np.logical_or.reduce(pk)]
+            for k in range(n):
+                dq[k][todo] = d_sub[k]
+        for k in range(n):
+            q[k + 1] = np.minimum(np.maximum(q[k + 1] + dq[k], lo[k + 1]), hi[k + 1])
         if c3_target is not None:
-            q[:, 3] = self._slaved_wrist(q, c3_target)
+            q[3] = self._slaved_wrist(q[1], q[2], c3_target)
         return solves
 
-    def _slaved_wrist(self, q, c3_target):
+    def _slaved_wrist(self, q1, q2, c3_target):
         off = self.g.off_mdeg
-        q4 = wrap180_vec(c3_target - q[:, 1] - q[:, 2] - off[1] - off[2] - off[3])
-        return np.clip(q4, self.lower[3], self.upper[3])
+        q4 = wrap180_vec(c3_target - q1 - q2 - off[1] - off[2] - off[3])
+        return np.minimum(np.maximum(q4, self.g.lower_mdeg[3]), self.g.upper_mdeg[3])
 
     # -- the solve (solver.IkSolver.solve) ---------------------------------------------------
-    def solve(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None):
+    def solve(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 8192):
         """(N, 3) int targets (um) -> status (N,), joints (N, 4) mdeg, reached (N, 3) um,
-        cycles (N,). Inputs must already be integers (int64 range)."""
-        t, g = self.t, self.g
+        cycles (N,). Inputs must be integers within int64 range. Runs in chunks of
+        ``chunk`` targets (numpy is fastest when its temporaries stay in cache)."""
         raw = np.asarray(targets_um, dtype=I64).reshape(-1, 3)
+        pm = None
+        if pitch_mdeg is not None:
+            pm = np.broadcast_to(np.asarray(pitch_mdeg, dtype=I64), (len(raw),))
+        if len(raw) <= chunk:
+            return self._solve_chunk(raw, pm)
+        parts = [
+            self._solve_chunk(raw[i : i + chunk], None if pm is None else pm[i : i + chunk])
+            for i in range(0, len(raw), chunk)
+        ]
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(4))
+
+    def _solve_chunk(self, raw: np.ndarray, pm: np.ndarray | None):
+        t, g = self.t, self.g
         lim = t.TARGET_LIMIT_UM
-        target = np.clip(raw, -lim, lim)
+        target = np.minimum(np.maximum(raw, -lim), lim)
         saturated = (target != raw).any(axis=1)
         n = len(target)
-        q = self.network_mdeg(target)
+        qn = self.network_mdeg(target)
+        q = [qn[:, j].copy() for j in range(4)]
+        tx, ty, tz = (target[:, j].copy() for j in range(3))
         c3t = None
         max_steps = t.MAX_STEPS
-        if pitch_mdeg is not None:
-            pm = np.broadcast_to(np.asarray(pitch_mdeg, dtype=I64), (n,))
-            c3t = g.sgn * wrap180_vec(np.clip(pm, -(1 << 30), 1 << 30))
-            q[:, 3] = self._slaved_wrist(q, c3t)
+        if pm is not None:
+            c3t = g.sgn * wrap180_vec(np.minimum(np.maximum(pm, -(1 << 30)), 1 << 30))
+            q[3] = self._slaved_wrist(q[1], q[2], c3t)
             max_steps = t.MAX_STEPS_PITCH
         reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
-        reached = np.empty((n, 3), dtype=I64)
+        out_q = [np.empty(n, dtype=I64) for _ in range(4)]
+        out_r = [np.empty(n, dtype=I64) for _ in range(3)]
         err2_out = np.empty(n, dtype=I64)
         pitch_ok_out = np.ones(n, dtype=bool)
         steps_out = np.zeros(n, dtype=I64)
+        solves_out = np.zeros(n, dtype=I64)
         solves = np.zeros(n, dtype=I64)
-        live = np.arange(n)
+        idx = np.arange(n)  # original index of each live row
         steps = 0
-        while len(live):
-            ql = q[live]
-            p = self.fk(ql)
-            tl = target[live]
-            ex, ey, ez = tl[:, 0] - p.x, tl[:, 1] - p.y, tl[:, 2] - p.z
+        while True:
+            p = self.fk_cols(*q)
+            ex, ey, ez = tx - p.x, ty - p.y, tz - p.z
             err2 = ex * ex + ey * ey + ez * ez
-            if c3t is not None:
-                pitch_ok = wrap180_vec(p.c3 - c3t[live]) == 0
-            else:
-                pitch_ok = np.ones(len(live), dtype=bool)
-            stop = pitch_ok & (err2 <= t.STOP_UM2)
+            pitch_ok = None if c3t is None else wrap180_vec(p.c3 - c3t) == 0
+            stop = err2 <= t.STOP_UM2
+            if pitch_ok is not None:
+                stop &= pitch_ok
             if steps >= max_steps:
                 stop |= (steps >= t.MAX_STEPS_SLOW) | (err2 <= reach2)
-            done = live[stop]
-            reached[done] = np.stack([p.x[stop], p.y[stop], p.z[stop]], axis=1)
-            err2_out[done] = err2[stop]
-            pitch_ok_out[done] = pitch_ok[stop]
-            steps_out[done] = steps
-            go = ~stop
-            live = live[go]
-            if not len(live):
-                break
-            sub = VecFk(*(getattr(p, f)[go] for f in ("x", "y", "z", "r", "cy", "sy", "c3", "ac", "as_")))
-            qg = ql[go]
-            solves[live] += self._step(qg, sub, tl[go], None if c3t is None else c3t[live])
-            q[live] = qg
+            if stop.any():
+                done = idx[stop]
+                for j in range(4):
+                    out_q[j][done] = q[j][stop]
+                out_r[0][done], out_r[1][done], out_r[2][done] = p.x[stop], p.y[stop], p.z[stop]
+                err2_out[done] = err2[stop]
+                if pitch_ok is not None:
+                    pitch_ok_out[done] = pitch_ok[stop]
+                steps_out[done] = steps
+                solves_out[done] = solves[stop]
+                go = ~stop
+                if not go.any():
+                    break
+                idx = idx[go]
+                q = [c[go] for c in q]
+                tx, ty, tz, solves = tx[go], ty[go], tz[go], solves[go]
+                if c3t is not None:
+                    c3t = c3t[go]
+                p = VecFk(
+                    p.x[go], p.y[go], p.z[go], p.r[go], p.cy[go], p.sy[go], p.c3[go],
+                    tuple(c[go] for c in p.ac), tuple(c[go] for c in p.as_),
+                )
+            solves += self._step(q, p, tx, ty, tz, c3t)
             steps += 1
+        qo = np.stack(out_q, axis=1)
         status = np.where((err2_out > reach2) | ~pitch_ok_out, 1, 0)
-        on_limit = ((q == self.lower) | (q == self.upper)).any(axis=1)
+        on_limit = ((qo == self.lower) | (qo == self.upper)).any(axis=1)
         status |= np.where(saturated | on_limit, 2, 0)
         cycles = (
             t.CYCLES_BASE + t.CYCLES_NETWORK + (steps_out + 1) * t.CYCLES_FK
-            + steps_out * t.CYCLES_STEP + solves * t.CYCLES_SOLVE
+            + steps_out * t.CYCLES_STEP + solves_out * t.CYCLES_SOLVE
         )
-        return status.astype(I64), q, reached, cycles
+        return status.astype(I64), qo, np.stack(out_r, axis=1), cycles
+
+
+_SOLVERS: dict[str, VecSolver] = {}
+
+
+def shipped_solver(arm_name: str = "paper4dof") -> VecSolver:
+    """A VecSolver over the checked-in generated tables of a shipped arm (cached)."""
+    if arm_name not in _SOLVERS:
+        import importlib
+
+        suffix = arm_name.replace("-", "_")
+        tables = importlib.import_module(f"firmware_sim.generated.ik_tables_{suffix}")
+        arm = importlib.import_module(f"firmware_sim.generated.arm_{suffix}")
+        _SOLVERS[arm_name] = VecSolver(tables, arm)
+    return _SOLVERS[arm_name]
+
+
+def solve_firmware_um(targets_um: np.ndarray, arm_name: str = "paper4dof", pitch_mdeg: np.ndarray | None = None):
+    """The firmware solve of (N, 3) integer targets (um) with the shipped tables.
+    Returns (joints_mdeg (N, 4), status (N,), reached_um (N, 3), cycles (N,))."""
+    status, q, reached, cycles = shipped_solver(arm_name).solve(targets_um, pitch_mdeg)
+    return q, status, reached, cycles

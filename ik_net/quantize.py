@@ -5,8 +5,8 @@ Formats (frozen dataclasses below, written into every generated file's header):
 - input: micrometres -> ``u_q14 = sat16(round_shift((p_um - IN_MID_UM) * IN_MULT, IN_SHIFT))``,
   the model's mapminmax to [-1, 1] as an integer multiplier + shift (Q14 leaves room to
   [-2, 2) for targets outside the training box).
-- per layer: int16 weights in Q(W_FRAC) and int16 biases in Q(B_FRAC), each chosen from the
-  layer's largest magnitude (the most fractional bits that still fit int16); int64
+- per layer and output channel: int16 weights in Q(W_FRAC) and an int16 bias in Q(B_FRAC),
+  chosen from that row's largest magnitude (the most fractional bits that still fit int16); int64
   accumulation in Q(W_FRAC + x_frac); round-to-nearest right shift to a Q12 pre-activation,
   saturated to int32 (CMSIS-NN s16 style: s16 data, s64 accumulator).
 - tanh: ``TANH_SEGMENTS`` = 256 segments over [0, 8) in Q12 (257 entries, Q15 output) with
@@ -78,16 +78,18 @@ def choose_qformat(max_abs: float, bits: int = 16, max_frac: int = 24) -> QForma
 
 @dataclass(frozen=True)
 class LayerTables:
+    """One dense layer; Q formats per output channel (CMSIS-NN per-channel quantisation)."""
+
     n_in: int
     n_out: int
     w: tuple[int, ...]  # int16, row-major (out, in)
     b: tuple[int, ...]  # int16
-    w_q: QFormat
-    b_q: QFormat
+    w_q: tuple[QFormat, ...]  # per output row
+    b_q: tuple[QFormat, ...]
     x_q: QFormat  # input activation format
-    acc_frac: int  # accumulator: Q(w_frac + x_frac), int64
-    b_lshift: int
-    acc_rshift: int  # to Q12
+    acc_frac: tuple[int, ...]  # accumulator: Q(w_frac + x_frac), int64
+    b_lshift: tuple[int, ...]
+    acc_rshift: tuple[int, ...]  # to Q12
     w_max_err: float  # largest |w - w_int / 2^frac|
     b_max_err: float
 
@@ -99,7 +101,7 @@ class RefineParams:
     MAX_STEPS: int = 3  # steps when the target is reached (the cycle budget's case)
     MAX_STEPS_SLOW: int = 12  # best effort for targets not reached after MAX_STEPS
     MAX_STEPS_PITCH: int = 8  # with a tool pitch target (joint 4 slaved)
-    STOP_UM2: int = 9  # stop once |e|^2 <= 3^2 um^2 (1 mdeg steps leave ~3 um)
+    STOP_UM2: int = 25  # stop once |e| <= 5 um (1 mdeg joint steps leave ~3 um)
     REACH_TOL_UM: int = 10  # UNREACHABLE above 0.01 mm (ik_net.ik_result.REACH_TOL_M)
     E_MAX_UM: int = 1 << 15  # error clamp per component (32.8 mm) for the step
     MAX_STEP_MDEG: int = 20000  # per-joint step clamp
@@ -147,33 +149,55 @@ def input_scaling(model: IKModel) -> tuple[tuple[int, ...], tuple[int, ...], tup
 
 
 def quantize_layer(w: np.ndarray, b: np.ndarray, x_q: QFormat) -> LayerTables:
-    w_q = choose_qformat(float(np.abs(w).max()))
-    acc_frac = w_q.frac + x_q.frac
-    b_q = choose_qformat(float(np.abs(b).max()), max_frac=acc_frac)
-    if acc_frac < PRE_FRAC:
-        raise ValueError(f"weights up to {np.abs(w).max():.3g} leave the accumulator below Q{PRE_FRAC}")
-    wi, bi = w_q.quantize(w), b_q.quantize(b)
+    """int16 weights and biases, each output row with the Q format its own range allows
+    (a shared per-layer format costs the small rows their precision: measured 0.02 mm of
+    tip error on the default model)."""
+    w_qs, b_qs, accs, wi, bi = [], [], [], [], []
+    for o in range(w.shape[0]):
+        w_q = choose_qformat(float(np.abs(w[o]).max()))
+        acc_frac = w_q.frac + x_q.frac
+        if acc_frac < PRE_FRAC:
+            raise ValueError(f"weights up to {np.abs(w[o]).max():.3g} leave the accumulator below Q{PRE_FRAC}")
+        b_q = choose_qformat(abs(float(b[o])), max_frac=acc_frac)
+        w_qs.append(w_q)
+        b_qs.append(b_q)
+        accs.append(acc_frac)
+        wi.append(w_q.quantize(w[o]))
+        bi.append(b_q.quantize(np.array([b[o]]))[0])
+    wi_arr = np.stack(wi)
+    w_real = wi_arr / 2.0 ** np.array([q.frac for q in w_qs])[:, None]
+    b_real = np.array(bi) / 2.0 ** np.array([q.frac for q in b_qs])
     return LayerTables(
         n_in=w.shape[1],
         n_out=w.shape[0],
-        w=tuple(int(v) for v in wi.ravel()),
+        w=tuple(int(v) for v in wi_arr.ravel()),
         b=tuple(int(v) for v in bi),
-        w_q=w_q,
-        b_q=b_q,
+        w_q=tuple(w_qs),
+        b_q=tuple(b_qs),
         x_q=x_q,
-        acc_frac=acc_frac,
-        b_lshift=acc_frac - b_q.frac,
-        acc_rshift=acc_frac - PRE_FRAC,
-        w_max_err=float(np.abs(w - wi / 2.0**w_q.frac).max()),
-        b_max_err=float(np.abs(b - bi / 2.0**b_q.frac).max()),
+        acc_frac=tuple(accs),
+        b_lshift=tuple(a - q.frac for a, q in zip(accs, b_qs, strict=True)),
+        acc_rshift=tuple(a - PRE_FRAC for a in accs),
+        w_max_err=float(np.abs(w - w_real).max()),
+        b_max_err=float(np.abs(b - b_real).max()),
     )
 
 
 def tanh_table() -> tuple[tuple[int, ...], int]:
-    """(257 Q15 entries of tanh on [0, 8], segment shift in Q12)."""
+    """(257 Q15 entries of tanh on [0, 8], segment shift in Q12).
+
+    Interior entries are raised by h^2/16 |tanh''| (h = segment width): a chord of a concave
+    curve lies below it by up to h^2/8 |f''|, so lifting the nodes by half of that splits the
+    error evenly above and below (about half the worst case of plain samples). The entry at 0
+    stays 0 (odd symmetry) and the last stays 32767 (saturation).
+    """
     seg_shift = (TANH_RANGE_Q12 // TANH_SEGMENTS).bit_length() - 1
-    x = np.arange(TANH_SEGMENTS + 1) * (1 << seg_shift) / 2.0**TANH_IN_FRAC
-    t = np.minimum(np.rint(np.tanh(x) * 2**TANH_OUT_FRAC), INT16_MAX).astype(np.int64)
+    h = (1 << seg_shift) / 2.0**TANH_IN_FRAC
+    x = np.arange(TANH_SEGMENTS + 1) * h
+    f2 = -2.0 * np.tanh(x) / np.cosh(x) ** 2  # tanh''
+    y = np.tanh(x) - f2 * h * h / 16.0
+    t = np.minimum(np.rint(y * 2**TANH_OUT_FRAC), INT16_MAX).astype(np.int64)
+    t[0] = 0
     return tuple(int(v) for v in t), seg_shift
 
 

@@ -52,6 +52,25 @@ def round_shift(x: int, shift: int) -> int:
     return (x + (1 << (shift - 1))) >> shift
 
 
+RECIP_BITS = 15  # divisor precision kept by recip_q30 (the step needs ~1e-4 relative)
+
+
+def recip_q30(den: int) -> tuple[int, int]:
+    """A reciprocal for ``x / den`` by multiply and shift, with one 32-bit divide (SDIV).
+
+    den > 0 (up to 2^62). With ``s = max(0, bitlen(den) - 15)`` (CLZ in C), ``d = den >> s``
+    keeps den's 15 leading bits and ``inv = 2^30 / d`` (truncated); then
+    ``x / den ~= (x * inv) >> (30 + s)``, good to about 1e-4 relative. Returns (inv, s).
+    """
+    s = den.bit_length() - RECIP_BITS
+    if s < 0:
+        s = 0
+    d = den >> s
+    if d < 1:
+        d = 1
+    return div_trunc(1 << 30, d), s
+
+
 def mul_q30_round(a: int, b_q30: int) -> int:
     """``a * b`` with b in Q30 (1.0 = 2^30), rounded to nearest: int32 x int32 -> int64 -> >> 30."""
     return (a * b_q30 + (1 << 29)) >> 30

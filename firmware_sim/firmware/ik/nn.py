@@ -3,8 +3,9 @@
 Data path, with the Q format in every name (Qm = m fractional bits):
 
     target_um --(x - mid) * IN_MULT >> IN_SHIFT, sat16--> u_q14        input in [-2, 2)
-    per layer: acc_int64 = (b_int16 << B_LSHIFT) + sum(w_int16 * x_int16)   in Q(W_FRAC + x_frac)
-               pre_q12   = sat32(round_shift(acc, ACC_RSHIFT))
+    per layer, per output channel o:
+               acc_int64 = (b_int16 << B_LSHIFT[o]) + sum(w_int16 * x_int16)   Q(W_FRAC[o] + x_frac)
+               pre_q12   = sat32(round_shift(acc, ACC_RSHIFT[o]))
                hidden:  h_q15 = tanh_q12_to_q15(pre_q12)
                output:  t_q15 = tanh_q12_to_q15(pre_q12)  (the bounded head's tanh)
     q_mdeg = OUT_LOWER_MDEG + round_shift((t_q15 + 32768) * OUT_RANGE_MDEG, 16)
@@ -39,17 +40,19 @@ def tanh_q12_to_q15(x_q12: int, table_q15: tuple[int, ...], seg_shift: int) -> i
 
 
 def dense_s16(
-    x: list[int], w: tuple[int, ...], b: tuple[int, ...], n_in: int, b_lshift: int, acc_rshift: int
+    x: list[int], w: tuple[int, ...], b: tuple[int, ...], n_in: int,
+    b_lshift: tuple[int, ...], acc_rshift: tuple[int, ...],
 ) -> list[int]:
     """int16 weights (row-major, out x in) times int16 inputs, int64 accumulation, int16 bias
-    shifted into the accumulator's format; returns the pre-activations in Q12 (int32)."""
+    shifted into the accumulator's format; returns the pre-activations in Q12 (int32).
+    Shifts are per output channel (each row has its own weight Q format)."""
     out = []
     for o in range(len(b)):
-        acc = b[o] << b_lshift
+        acc = b[o] << b_lshift[o]
         row = o * n_in
         for i in range(n_in):
             acc += w[row + i] * x[i]
-        out.append(sat32(round_shift(acc, acc_rshift)))
+        out.append(sat32(round_shift(acc, acc_rshift[o])))
     return out
 
 

@@ -16,18 +16,24 @@ and the step re-solved with the others; every joint is clamped after the step.
 Scales (int64 everywhere, ranges checked by the tests):
     e (um), clamped to +-E_MAX_UM                             |e| <= 2^15
     J (2^js um/rad), |J| < 2^14; A = J J^T + LAMBDA2_J I      A < 2^30
-    det(A) < 2^61;  den = max(det >> Y_FRAC, 1)
-    w = adj(A) e < 2^46;  y = w / den  (Q(Y_FRAC) of A^-1 e)
+    det(A) in [2^32, 2^61);  (inv, s) = recip_q30(det)   one SDIV, no 64-bit divide
+    w = adj(A) e < 2^46;  y = w * inv >> (30 + s - Y_FRAC) = 2^Y_FRAC A^-1 e   (w * inv < 2^62)
     s_k = sum J y (sat 2^40);  dq_mdeg = s_k * RAD_TO_MDEG >> (Y_FRAC + js)
+    yaw: dt_q20 = (r e_t) * inv >> (30 + s - 20) with (inv, s) = recip_q30(r^2 + lambda^2)
+
+The reciprocal keeps 15 significant bits of the divisor: the step is then exact to about
+1e-4, which only slows convergence by that factor; the point converged to is set by the
+integer FK of the residual, not by the step's precision.
 """
 
 from __future__ import annotations
 
-from firmware_sim.firmware.ik.fixed import div_trunc, round_shift, sat
+from firmware_sim.firmware.ik.fixed import div_trunc, recip_q30, round_shift, sat
 from firmware_sim.firmware.ik.kin import ArmGeom, FkParts
 
 RAD_TO_MDEG = 57296  # 180000 / pi = 57295.78: a 4e-6 relative step-size error, harmless
 Y_FRAC = 24
+YAW_FRAC = 20  # yaw step in rad Q20 before the conversion to mdeg
 S_MAX = 1 << 40
 
 
@@ -43,9 +49,9 @@ def wrap180_mdeg(a: int) -> int:
 
 def yaw_step_mdeg(p: FkParts, e_t: int, lambda2_um2: int, max_step: int) -> int:
     """Damped Newton step of the base yaw: r e_t / (r^2 + lambda^2), in mdeg."""
-    num = p.r_um * e_t * RAD_TO_MDEG
-    den = p.r_um * p.r_um + lambda2_um2
-    return sat(div_trunc(num, den), -max_step, max_step)
+    inv, s = recip_q30(p.r_um * p.r_um + lambda2_um2)
+    dt_q20 = (p.r_um * e_t * inv) >> (30 + s - YAW_FRAC)
+    return sat(round_shift(dt_q20 * RAD_TO_MDEG, YAW_FRAC), -max_step, max_step)
 
 
 def planar_step_mdeg(
@@ -60,12 +66,9 @@ def planar_step_mdeg(
             a00 += jr[k] * jr[k]
             a01 += jr[k] * jh[k]
             a11 += jh[k] * jh[k]
-    det = a00 * a11 - a01 * a01
-    den = det >> Y_FRAC
-    if den < 1:
-        den = 1
-    y0 = div_trunc(a11 * e_r - a01 * e_h, den)
-    y1 = div_trunc(a00 * e_h - a01 * e_r, den)
+    inv, s = recip_q30(a00 * a11 - a01 * a01)
+    y0 = ((a11 * e_r - a01 * e_h) * inv) >> (30 + s - Y_FRAC)
+    y1 = ((a00 * e_h - a01 * e_r) * inv) >> (30 + s - Y_FRAC)
     dq = []
     for k in range(len(jr)):
         if active[k]:

@@ -81,7 +81,7 @@ class IkSolver:
         lim = t.TARGET_LIMIT_UM
         target = (sat(int(x_um), -lim, lim), sat(int(y_um), -lim, lim), sat(int(z_um), -lim, lim))
         saturated = target != (x_um, y_um, z_um)
-        q = self.network_mdeg(target)
+        q = network_mdeg(target, t)
         c3_target = None
         max_steps = t.MAX_STEPS
         if pitch_mdeg is not None:
@@ -116,9 +116,10 @@ class IkSolver:
             joints_mdeg_out[j] = sol.joints_mdeg[j]
         return sol.status
 
-    def network_mdeg(self, target_um: tuple[int, int, int]) -> list[int]:
+    def network_mdeg(self, target_um) -> list[int]:
         """The network's answer alone (no refinement), inside the limits by construction."""
-        return network_mdeg(target_um, self.tables)
+        lim = self.tables.TARGET_LIMIT_UM
+        return network_mdeg(tuple(sat(int(v), -lim, lim) for v in target_um[:3]), self.tables)
 
     # -- helpers ---------------------------------------------------------------------------
     def _clamp_joints(self, joints_mdeg) -> list[int]:
