@@ -119,3 +119,51 @@ def summarise(budgets: Sequence[Budget]) -> dict:
     out["mean_sum_of_magnitudes_mm"] = float(np.mean([sum(b.part_mm(n) for n in PARTS) for b in budgets]))
     out["max_residual_mm"] = float(max(b.residual_mm for b in budgets))
     return out
+
+
+def predict_rest_pulses(pulses_us: Sequence[float], before_us: Sequence[float], deadband_us: float) -> np.ndarray:
+    """Where a hobby servo's horn comes to rest (in pulse units), from its datasheet dead band.
+
+    A servo stops as soon as it is within half a dead band of the command, so it rests half a
+    band short on the side it came from; a command within half a band of where the horn
+    already is does not move it at all. ``before_us``: the horn before the move (plant, or
+    ADC feedback on hardware)."""
+    p = np.asarray(pulses_us, dtype=float)
+    b = np.asarray(before_us, dtype=float)
+    half = deadband_us / 2.0
+    d = p - b
+    return np.where(np.abs(d) <= half, b, p - np.sign(d) * half)
+
+
+def model_check(arm, target_m, pulses_us, before_us, deadband_us: float, measured_m) -> dict:
+    """The budget's prediction from the datasheet model alone (IK + pulses + dead band, no plant)
+    against the measurement: how much of the measured error the model accounts for."""
+    target = np.asarray(target_m, dtype=float)
+    predicted = arm.fk(pulses_to_rad(arm, predict_rest_pulses(pulses_us, before_us, deadband_us)))
+    measured = np.asarray(measured_m, dtype=float)
+    total = float(np.linalg.norm(measured - target) * 1000)
+    pred = float(np.linalg.norm(predicted - target) * 1000)
+    return {
+        "predicted_error_mm": round(pred, 6),
+        "measured_error_mm": round(total, 6),
+        "unexplained_mm": round(float(np.linalg.norm(measured - predicted) * 1000), 6),
+        "accounted_pct": round(100.0 * pred / total, 3) if total > 0 else 100.0,
+    }
+
+
+def best_snap_pulses(arm, target_m, q_rad, base_range: int = 1, pitch_range: int = 5) -> tuple[np.ndarray, float]:
+    """The integer pulses near a solution whose tip lands closest to the target: moving along
+    the arm's redundancy (the three pitch joints trade off) beats plain rounding. Returns
+    (pulses, error mm). A host-side measurement of what pulse snapping in the firmware gains."""
+    import itertools
+
+    p0 = np.round(rad_to_pulses(arm, q_rad))
+    offsets = np.array(list(itertools.product(range(-base_range, base_range + 1),
+                                              *[range(-pitch_range, pitch_range + 1)] * (arm.dof - 1))))
+    cand = p0 + offsets
+    p_lo = np.array([j.servo.pulse_min_us for j in arm.joints])
+    p_hi = np.array([j.servo.pulse_max_us for j in arm.joints])
+    cand = cand[np.all((cand >= p_lo) & (cand <= p_hi), axis=1)]
+    err = np.linalg.norm(arm.fk(pulses_to_rad(arm, cand)) - np.asarray(target_m, dtype=float), axis=1)
+    k = int(np.argmin(err))
+    return cand[k], float(err[k] * 1000)

@@ -75,31 +75,59 @@ class SimClock:
 
 
 class SitlProbe:
-    """The plant's true state, read from the Sitl in process (SI units)."""
+    """The plant's true state, read from the Sitl in process (SI units).
+
+    ``rest_rad``: where an UNLOADED servo with the same preset would rest on the same pulses.
+    For the kinematic plant that is the plant itself; for the physics plant a shadow
+    kinematic plant is fed the same PWM frames, so the budget can split dead band (the
+    servo's position loop) from dynamics (load, gravity sag, settling)."""
 
     def __init__(self, sitl: Any, node: int = 1) -> None:
-        self.sitl = sitl
-        self.node = node
+        self.board = sitl.node(node) if hasattr(sitl, "nodes") else sitl
+        plant = self.board.plant
+        self.shadow = None
+        if getattr(plant, "kind", "") != "kinematic":
+            from firmware_sim.plant.kinematic import KinematicPlant
 
-    def _plant(self) -> Any:
-        sitl = self.sitl
-        if hasattr(sitl, "node"):  # a SitlBus: pick our node's Sitl
-            sitl = sitl.node(self.node)
-        return sitl.plant
+            shadow = KinematicPlant(plant.geometry, plant.preset, seed=0, start_rad=tuple(plant.joint_rad))
+            feed = plant.set_pulses
+
+            def set_pulses(now_us: int, pulses_us: tuple[int, ...]) -> None:
+                feed(now_us, pulses_us)
+                shadow.set_pulses(now_us, pulses_us)
+
+            plant.set_pulses = set_pulses  # this board's instance only: the sim is unchanged
+            self.shadow = shadow
+
+    @property
+    def plant(self) -> Any:
+        return self.board.plant
 
     def tip_m(self) -> np.ndarray:
-        return np.asarray(self._plant().tip_m, dtype=float)
+        return np.asarray(self.plant.tip_m(), dtype=float)
 
     def joints_rad(self) -> np.ndarray:
-        return np.asarray(self._plant().joints_rad, dtype=float)
+        return np.asarray(self.plant.joint_rad, dtype=float)
 
     def rest_rad(self) -> np.ndarray:
-        plant = self._plant()
-        rest = getattr(plant, "rest_rad", None)
-        return np.asarray(plant.joints_rad if rest is None else rest, dtype=float)
+        if self.shadow is None:
+            return self.joints_rad()
+        self.shadow.advance(self.board.now_us)
+        return np.asarray(self.shadow.joint_rad, dtype=float)
 
     def pulses_us(self) -> np.ndarray:
-        return np.asarray(self._plant().pulses_us, dtype=float)
+        return np.asarray(self.plant.pulses_us, dtype=float)
+
+    def sag_rad(self) -> np.ndarray | None:
+        sag = getattr(self.plant, "sag_rad", None)
+        return None if sag is None else np.asarray(sag(), dtype=float)
+
+    def commanded_rad(self) -> np.ndarray:
+        return np.radians(np.asarray(self.board.firmware.cmd_mdeg, dtype=float) / 1000.0)
+
+    def cycles(self) -> dict:
+        fw = self.board.firmware
+        return {"budget_cycles": fw.budget_cycles, "max_cycles_fw": fw.cycles_max, "tick_overruns": fw.tick_overruns}
 
 
 def open_sim_link(transport: str, settings: SimSettings, log: str | None = None, realtime: bool = False) -> Link:

@@ -44,7 +44,8 @@ class WaypointResult:
     error_mm: float | None = None  # settled error vs desired (plant if known, else feedback)
     feedback_error_mm: float | None = None
     error_source: str = "plant"
-    settle_time_s: float | None = None
+    settle_time_s: float | None = None  # command to tip still (5 um for 0.1 s); None: never within settle_timeout_s
+    hold_jitter_mm: float | None = None  # largest tip excursion from its mean while dwelling
     faults: list[str] = field(default_factory=list)
     clamps: int = 0  # limit clamps the firmware counted during this move
     nearest_mm: list[float] | None = None  # for an unreachable target: the firmware's nearest point
@@ -52,8 +53,10 @@ class WaypointResult:
     plant_deg: list[float] | None = None
     feedback_deg: list[float] | None = None
     pulses_us: list[int] | None = None
+    sag_deg: list[float] | None = None  # physics plant: commanded minus actual angle per joint
     budget: dict | None = None
     rounding_error_mm: float | None = None  # plain 1 us rounding of the commanded joints, for the snap gain
+    snap_error_mm: float | None = None  # the best integer pulses near that solution (host-side search)
     paper_error_mm: float | None = None
     message: str = ""
 
@@ -88,7 +91,8 @@ class DryRunReport:
 
     @property
     def errors_mm(self) -> list[float]:
-        return [w.error_mm for w in self.waypoints if w.error_mm is not None]
+        """Settled errors of the waypoints reached (a faulted or refused one is not averaged in)."""
+        return [w.error_mm for w in self.waypoints if w.error_mm is not None and w.status in ("reached", "clamped")]
 
     @property
     def mean_error_mm(self) -> float | None:

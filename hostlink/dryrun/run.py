@@ -52,7 +52,8 @@ def dryrun(
         seed=seed if sim else None, dry_run=dry, lockstep=link.lockstep,
     )
     try:
-        runner = MissionRunner(link.client, link.clock, arm_model, link.probe, RunOptions(progress=progress))
+        runner = MissionRunner(link.client, link.clock, arm_model, link.probe,
+                               RunOptions(progress=progress, deadband_us=_deadband_us(servo) if sim else None))
         try:
             runner.run(mission, report)
         except ArmLinkError as exc:
@@ -61,3 +62,13 @@ def dryrun(
     finally:
         link.close()
     return report
+
+
+def _deadband_us(servo: str) -> float | None:
+    """The preset's datasheet dead band (the budget model's only servo figure)."""
+    from firmware_sim.plant.presets import PresetError, load_preset
+
+    try:
+        return load_preset(servo).deadband_us
+    except PresetError:
+        return None

@@ -29,8 +29,8 @@ from hostlink.errors import ArmLinkError, ArmNack, ArmTimeoutError
 from hostlink.mission import Action, Mission
 
 POLL_S = 0.02  # status poll period (clock time)
-SETTLE_WINDOW_S = 0.1  # the tip must stay within SETTLE_TOL_M for this long
-SETTLE_TOL_M = 1e-6
+SETTLE_WINDOW_S = 0.1  # settled: the tip stays within SETTLE_TOL_M (5 um) for this long
+SETTLE_TOL_M = 5e-6
 MOTION_MARGIN_S = 5.0  # on top of the firmware's planned duration, before calling it a timeout
 
 
@@ -55,7 +55,7 @@ class Probe(Protocol):
 @dataclass
 class RunOptions:
     progress: Callable[[int, int, str], None] | None = None  # (done, total, label)
-    realtime: bool = False
+    deadband_us: float | None = None  # the servo datasheet's dead band, for the budget's model check
 
 
 class WallClock:
@@ -124,6 +124,7 @@ class MissionRunner:
         self.probe = probe
         self.options = options or RunOptions()
         self.rec = _Recorder(arm, probe)
+        self._before_us = np.zeros(arm.dof)
 
     # -- time ----------------------------------------------------------------------------------
     def advance(self, seconds: float) -> None:
@@ -207,6 +208,7 @@ class MissionRunner:
         target = self._target_m(action)
         self.rec.target_m = target
         before = self.client.status()
+        self._before_us = self._horn_us(before)
         result = WaypointResult(
             index=index, label=action.label, line=action.line, kind=action.kind, status="reached",
             desired_mm=None if target is None else [round(float(v) * 1000, 4) for v in target],
@@ -231,7 +233,11 @@ class MissionRunner:
             return result if index else self._raise_unmeasured(action, ArmLinkError(result.message))
         settle = self._settle(action.options.settle_timeout_s)
         result.settle_time_s = round(self.clock.now() - t_cmd, 4) if settle else None
+        k0 = len(self.rec.series["tip_mm"])
         self.advance(action.options.dwell_s)
+        held = np.asarray(self.rec.series["tip_mm"][k0:], dtype=float)
+        if len(held) > 1:  # how much the tip still moves while holding (hunting, sag creep)
+            result.hold_jitter_mm = round(float(np.max(np.linalg.norm(held - held.mean(axis=0), axis=1))), 6)
         st = self.client.status()
         result.clamps = st.clamps - before.clamps
         if result.clamps and action.options.allow_clamp:
@@ -239,7 +245,12 @@ class MissionRunner:
             result.nearest_mm = [round(v * 1000, 3) for v in st.nearest_m]
         if st.faults:
             result.faults = list(st.faults)
-        if not settle:
+        if st.state in ("FAULT", "ESTOP"):
+            result.status = "fault"
+            result.message = f"firmware went to {st.state} while holding ({', '.join(st.faults) or st.last_fault})"
+            if not index:
+                return self._raise_unmeasured(action, ArmLinkError(result.message))
+        if not settle and result.status != "fault":
             result.message = f"servos still moving after settle_timeout_s = {action.options.settle_timeout_s:g} s"
         if not index:
             return None
@@ -292,6 +303,15 @@ class MissionRunner:
                 return True
         return False
 
+    def _horn_us(self, st: Any) -> np.ndarray:
+        """Where the horns are now, in pulse units: plant truth, else ADC feedback."""
+        if self.probe is not None:
+            q = self.probe.joints_rad()
+        else:
+            tm = self.rec.last_tm
+            q = np.asarray(tm.meas_rad if tm is not None else st.joints_rad, dtype=float)
+        return budget_mod.rad_to_pulses(self.arm, q)
+
     def _commanded(self, tm: Any, st: Any) -> np.ndarray:
         """The firmware's solved joints: from the MCU in process, else the last telemetry."""
         get = getattr(self.probe, "commanded_rad", None)
@@ -319,6 +339,9 @@ class MissionRunner:
             tip = np.asarray(self.probe.tip_m(), dtype=float)
             result.reached_plant_mm = [round(float(v) * 1000, 4) for v in tip]
             result.plant_deg = [round(math.degrees(v), 4) for v in plant_q]
+            sag = getattr(self.probe, "sag_rad", None)
+            if sag is not None and sag() is not None:
+                result.sag_deg = [round(math.degrees(v), 4) for v in sag()]
         else:
             pulses = np.asarray(tm.pulses_us if tm is not None else [0] * arm.dof)
             tip = fb_tip
@@ -336,6 +359,12 @@ class MissionRunner:
             result.budget = b.as_dict()
             result._budget = b  # type: ignore[attr-defined]  # kept for the summary, not serialised
             result.rounding_error_mm = round(budget_mod.rounding_error_mm(arm, cmd_q, target), 6)
+            _, result.snap_error_mm = budget_mod.best_snap_pulses(arm, target, cmd_q)
+            result.snap_error_mm = round(result.snap_error_mm, 6)
+        if self.options.deadband_us is not None and result.pulses_us:
+            result.budget = dict(result.budget or {})
+            result.budget["model"] = budget_mod.model_check(
+                arm, target, pulses, self._before_us, self.options.deadband_us, tip)
 
     def _finish(self, report: DryRunReport) -> None:
         budgets = [w._budget for w in report.waypoints if getattr(w, "_budget", None) is not None]
@@ -346,11 +375,35 @@ class MissionRunner:
             report.snapping = {
                 "rounding_mean_mm": float(np.mean([w.rounding_error_mm for w in measured])),
                 "output_mean_mm": float(np.mean(out)),
+                "best_snap_mean_mm": float(np.mean([w.snap_error_mm for w in measured])),
+                # the firmware snaps if its pulses beat plain rounding of its own joints
+                "snapping": bool(np.mean(out) < np.mean([w.rounding_error_mm for w in measured]) - 1e-4),
+            }
+        models = [w.budget["model"] for w in report.waypoints if w.budget and "model" in w.budget]
+        if models:
+            report.budget_summary["model"] = {
+                "deadband_us": self.options.deadband_us,
+                "mean_predicted_mm": float(np.mean([m["predicted_error_mm"] for m in models])),
+                "mean_measured_mm": float(np.mean([m["measured_error_mm"] for m in models])),
+                "mean_unexplained_mm": float(np.mean([m["unexplained_mm"] for m in models])),
+                "accounted_pct": 100.0 * float(np.mean([m["predicted_error_mm"] for m in models]))
+                / max(1e-12, float(np.mean([m["measured_error_mm"] for m in models]))),
             }
         cycles = self.rec.cycles
+        cb: dict = {"tick_overruns": self.rec.overruns}
         if cycles:
-            report.cycle_budget.update({"max_cycles": max(cycles), "mean_cycles": float(np.mean(cycles)),
-                                        "tick_overruns": self.rec.overruns})
+            cb.update(max_cycles=max(cycles), mean_cycles=float(np.mean(cycles)), samples=len(cycles))
+        get = getattr(self.probe, "cycles", None)
+        if get is not None:
+            fw = get()
+            cb["budget_cycles"] = fw["budget_cycles"]
+            cb["max_cycles"] = max(cb.get("max_cycles", 0), fw["max_cycles_fw"])
+            cb["tick_overruns"] = max(cb["tick_overruns"], fw["tick_overruns"])
+        if cb.get("budget_cycles") and "max_cycles" in cb:
+            cb["max_pct"] = 100.0 * cb["max_cycles"] / cb["budget_cycles"]
+            if "mean_cycles" in cb:
+                cb["mean_pct"] = 100.0 * cb["mean_cycles"] / cb["budget_cycles"]
+        report.cycle_budget = cb
         stats = self.client.stats
         report.link = {**stats, "retries": stats.get("retried", 0), "firmware_link_errors": self.rec.fw_link_errors}
         report.series = self.rec.series

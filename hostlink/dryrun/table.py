@@ -31,6 +31,8 @@ def format_table(report: DryRunReport) -> str:
     ]
     for w in report.waypoints:
         status = w.status + (f" ({', '.join(w.faults)})" if w.faults else "")
+        if w.settle_time_s is None and w.hold_jitter_mm:
+            status += f", not settled: hunting +-{w.hold_jitter_mm:.3f} mm"
         if w.nearest_mm is not None:
             status += f" nearest {_xyz(w.nearest_mm).strip()}"
         lines.append(
@@ -70,12 +72,19 @@ def format_totals(report: DryRunReport) -> list[str]:
             f"error budget (mean |part| mm): {parts}   total {bs['mean_total_mm']:.3f}"
             f"   (vector sum matches measured to {bs['max_residual_mm']:.1e} mm)"
         )
+    model = bs.get("model")
+    if model:
+        out.append(
+            f"budget model (IK + pulses + {model['deadband_us']:g} us dead band, no plant): predicts "
+            f"{model['mean_predicted_mm']:.3f} mm mean vs {model['mean_measured_mm']:.3f} measured = "
+            f"{model['accounted_pct']:.1f}% accounted; unexplained {model['mean_unexplained_mm']:.3f} mm mean"
+        )
     snap = report.snapping
     if snap.get("rounding_mean_mm") is not None:
         out.append(
-            f"servo floor: plain 1 us rounding of the firmware's joints {snap['rounding_mean_mm']:.3f} mm mean; "
-            f"pulses actually output {snap['output_mean_mm']:.3f} mm mean"
-            f" (snapping {'on' if snap.get('snapping') else 'off'})"
+            f"servo floor (IK + 1 us pulses, mean): plain rounding {snap['rounding_mean_mm']:.3f} mm, "
+            f"firmware output {snap['output_mean_mm']:.3f} mm (pulse snapping {'ON' if snap.get('snapping') else 'off'}), "
+            f"best integer pulses along the redundancy {snap['best_snap_mean_mm']:.3f} mm"
         )
     if report.stopped:
         out.append(f"STOPPED: {report.stop_reason}")
