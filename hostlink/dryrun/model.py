@@ -41,7 +41,7 @@ class WaypointResult:
     desired_mm: list[float] | None
     reached_plant_mm: list[float] | None = None  # the plant's true tip (None on real hardware)
     reached_feedback_mm: list[float] | None = None  # ADC -> joint angles -> FK
-    error_mm: float | None = None  # settled error vs desired (plant if known, else feedback)
+    error_mm: float | None = None  # settled error vs desired, or vs the nearest point when clamped (plant if known, else feedback)
     feedback_error_mm: float | None = None
     error_source: str = "plant"
     settle_time_s: float | None = None  # command to tip still (5 um for 0.1 s); None: never within settle_timeout_s
@@ -49,6 +49,7 @@ class WaypointResult:
     faults: list[str] = field(default_factory=list)
     clamps: int = 0  # limit clamps the firmware counted during this move
     nearest_mm: list[float] | None = None  # for an unreachable target: the firmware's nearest point
+    clamp_distance_mm: float | None = None  # clamped: desired -> nearest point (error_mm is then vs nearest)
     commanded_deg: list[float] | None = None
     plant_deg: list[float] | None = None
     feedback_deg: list[float] | None = None

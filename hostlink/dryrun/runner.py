@@ -240,11 +240,16 @@ class MissionRunner:
             result.hold_jitter_mm = round(float(np.max(np.linalg.norm(held - held.mean(axis=0), axis=1))), 6)
         st = self.client.status()
         result.clamps = st.clamps - before.clamps
-        if result.clamps and action.options.allow_clamp:
+        new_faults = [f for f in st.faults if f not in before.faults]  # flags stay latched: report new ones
+        if action.options.allow_clamp and (result.clamps or "UNREACHABLE" in new_faults):
+            # moved to the firmware's nearest reachable point: the settled error is measured
+            # against that point; how far it is from the desired one is reported on its own
             result.status = "clamped"
             result.nearest_mm = [round(v * 1000, 3) for v in st.nearest_m]
-        if st.faults:
-            result.faults = list(st.faults)
+            if target is not None and result.desired_mm is not None:
+                result.clamp_distance_mm = round(math.dist(result.nearest_mm, result.desired_mm), 4)
+                target = np.asarray(st.nearest_m, dtype=float)
+        result.faults = new_faults
         if st.state in ("FAULT", "ESTOP"):
             result.status = "fault"
             result.message = f"firmware went to {st.state} while holding ({', '.join(st.faults) or st.last_fault})"

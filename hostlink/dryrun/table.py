@@ -35,6 +35,8 @@ def format_table(report: DryRunReport) -> str:
             status += f", not settled: hunting +-{w.hold_jitter_mm:.3f} mm"
         if w.nearest_mm is not None:
             status += f" nearest {_xyz(w.nearest_mm).strip()}"
+        if w.clamp_distance_mm is not None:
+            status += f" ({w.clamp_distance_mm:.2f} mm from desired; error vs nearest)"
         lines.append(
             f"{w.index:>2} {w.label[:10]:<10} {_xyz(w.desired_mm):>23}  {_xyz(w.reached_plant_mm):>23}  "
             f"{_xyz(w.reached_feedback_mm):>23}  {_num(w.error_mm):>7} {_num(w.feedback_error_mm):>7} "
