@@ -109,7 +109,7 @@ def step_ops() -> Counter:
     return ops
 
 
-def solve_ops() -> Counter:
+def solve_ops_2x2() -> Counter:
     """One 2 x 2 damped least-squares solve over (up to) 3 columns, plus its freeze check."""
     ops = Counter(mul=9, alu=9)  # J J^T (3 columns x 3 entries, int64 accumulate)
     ops += Counter(mul64=2, alu=4)  # det (products of values up to 2^30: SMULL)
@@ -142,5 +142,63 @@ def cycle_constants(layer_sizes: tuple[int, ...]) -> CycleConstants:
         network=cycles(network_ops(layer_sizes)),
         fk=cycles(fk_ops()),
         step=cycles(step_ops()),
-        solve=cycles(solve_ops()),
+        solve=cycles(solve_ops_2x2()),
     )
+
+
+def flash_bytes(tables) -> dict[str, int]:
+    """Flash (read-only data) of the tables, bytes, as the generated C lays them out.
+    ``tables`` is a tables module (or namespace): constants as in ik_net.export.constants."""
+    n_rows = sum(tables.LAYER_SIZES[1:])
+    weights = 2 * sum(len(w) for w in tables.W)
+    biases = 2 * sum(len(b) for b in tables.B)
+    shifts = 2 * n_rows  # int8 bias shift and accumulator shift per output row
+    layer_descr = 20 * (len(tables.LAYER_SIZES) - 1)  # n_in, n_out and 4 pointers
+    io = 3 * (4 + 8 + 1) + 4 * (4 + 4)  # input mid/mult/shift, head lower/range
+    tanh = 2 * len(tables.TANH_TABLE_Q15)
+    sin = 4 * len(tables.SIN_TABLE_Q30)
+    arm = 4 * 4 * 4  # offsets, link lengths, lower and upper limits (int32)
+    out = {
+        "weights": weights,
+        "biases": biases,
+        "shifts": shifts + layer_descr,
+        "io_scaling": io,
+        "tanh_table": tanh,
+        "sin_table": sin,
+        "arm_constants": arm,
+    }
+    out["total"] = sum(out.values())
+    return out
+
+
+def ram_bytes(tables) -> dict[str, int]:
+    """Stack of one solve, bytes (estimate from the C twin's locals; no static RAM, no heap).
+
+    Deepest chain: armik_solve_ex (target 24, q 16, fk_parts_t 104, scalars 40) ->
+    refine_step (errors 24, jr/jh 48, dq 12, active 12, scalars 24) -> planar_step_mdeg
+    (A and y 48) -> recip_q30 (8); or -> network (2 x MAX_WIDTH int32 buffers).
+    Each call adds about 24 bytes of saved registers and return address.
+    """
+    width = max(tables.LAYER_SIZES)
+    solve_frame = 24 + 16 + 104 + 40
+    refine = 24 + 48 + 12 + 12 + 24 + 48 + 8
+    network = 2 * 4 * width + 16
+    calls = 4 * 24
+    return {
+        "stack_solve": solve_frame,
+        "stack_refine_chain": refine,
+        "stack_network": network,
+        "call_overhead": calls,
+        "stack_total": solve_frame + max(refine, network) + calls,
+        "static": 0,
+        "heap": 0,
+    }
+
+
+def solve_ops(steps: float, solves: float, layer_sizes: tuple[int, ...]) -> dict[str, float]:
+    """Operation counts of one solve with the given (mean) steps and 2 x 2 solves."""
+    total = {k: float(v) for k, v in (base_ops() + network_ops(layer_sizes)).items()}
+    for counter, times in ((fk_ops(), steps + 1), (step_ops(), steps), (solve_ops_2x2(), solves)):
+        for k, v in counter.items():
+            total[k] = total.get(k, 0.0) + v * times
+    return total

@@ -105,7 +105,7 @@ class RefineParams:
     REACH_TOL_UM: int = 10  # UNREACHABLE above 0.01 mm (ik_net.ik_result.REACH_TOL_M)
     E_MAX_UM: int = 1 << 15  # error clamp per component (32.8 mm) for the step
     MAX_STEP_MDEG: int = 20000  # per-joint step clamp
-    LAMBDA2_J: int = 1 << 16  # damping^2 in Jacobian units^2 (js = 5: lambda = 8 mm/rad)
+    LAMBDA2_J: int = 1 << 10  # damping^2 in Jacobian units^2 (js = 5: lambda = 1 mm/rad)
     LAMBDA2_YAW_UM2: int = 1 << 20  # yaw damping^2 (lambda ~ 1 mm): target on the base axis
     TARGET_LIMIT_UM: int = 1 << 22  # inputs saturate to +-4.19 m (status CLAMPED)
 

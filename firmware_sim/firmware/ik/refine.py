@@ -16,7 +16,7 @@ and the step re-solved with the others; every joint is clamped after the step.
 Scales (int64 everywhere, ranges checked by the tests):
     e (um), clamped to +-E_MAX_UM                             |e| <= 2^15
     J (2^js um/rad), |J| < 2^14; A = J J^T + LAMBDA2_J I      A < 2^30
-    det(A) in [2^32, 2^61);  (inv, s) = recip_q30(det)   one SDIV, no 64-bit divide
+    det(A) in [LAMBDA2_J^2, 2^61) (>= 2^16);  (inv, s) = recip_q30(det)   one SDIV, no 64-bit divide
     w = adj(A) e < 2^46;  y = w * inv >> (30 + s - Y_FRAC) = 2^Y_FRAC A^-1 e   (w * inv < 2^62)
     s_k = sum J y (sat 2^40);  dq_mdeg = s_k * RAD_TO_MDEG >> (Y_FRAC + js)
     yaw: dt_q20 = (r e_t) * inv >> (30 + s - 20) with (inv, s) = recip_q30(r^2 + lambda^2)

@@ -61,6 +61,9 @@ class IkSolver:
                 f"but the firmware is configured for arm {arm.ARM_NAME!r} (hash {arm.ARM_HASH}); "
                 "export tables for this arm with `armctl export --arm ...`"
             )
+        if tables.LAMBDA2_J < (1 << 8) or tables.LAMBDA2_YAW_UM2 < (1 << 10):
+            # the reciprocal shifts (refine.py) need det(A) >= 2^16 and r^2 + lambda^2 >= 2^10
+            raise TableMismatchError("IK tables: damping constants below the supported range")
         self.tables = tables
         self.arm = arm
         self.geom: ArmGeom = arm_geom(arm)
