@@ -170,7 +170,7 @@ def open_sim_link(transport: str, settings: SimSettings, log: str | None = None,
         url = f"can:slcan:{server.path}"
     lock.start()
     try:
-        client = ArmClient(url, node=settings.node, heartbeat_s=None, log=log, timeout_s=2.0)
+        client = ArmClient(url, node=settings.node, heartbeat_s=None, log=log, timeout_s=1.0, retries=1)
     except BaseException:
         lock.stop()
         raise

@@ -49,6 +49,7 @@ class WaypointResult:
     faults: list[str] = field(default_factory=list)
     clamps: int = 0  # limit clamps the firmware counted during this move
     nearest_mm: list[float] | None = None  # for an unreachable target: the firmware's nearest point
+    exact_nearest_mm: list[float] | None = None  # unreachable: the truly nearest point (host float IK), for comparison
     clamp_distance_mm: float | None = None  # clamped: desired -> nearest point (error_mm is then vs nearest)
     commanded_deg: list[float] | None = None
     plant_deg: list[float] | None = None

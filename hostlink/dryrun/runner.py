@@ -274,6 +274,10 @@ class MissionRunner:
             result.nearest_mm = [round(v * 1000, 3) for v in st.nearest_m]
             if result.desired_mm is not None:
                 result.message += f"; nearest reachable point {math.dist(result.nearest_mm, result.desired_mm):.2f} mm away"
+                exact = _exact_nearest_mm(self.arm, result.desired_mm)
+                if exact is not None:
+                    result.exact_nearest_mm = exact
+                    result.message += f" (exact nearest: {math.dist(exact, result.desired_mm):.2f} mm)"
         self._measure(result, None, st)
         result.error_mm = None  # not reached: no settled error to average
         return result
@@ -412,3 +416,14 @@ class MissionRunner:
         stats = self.client.stats
         report.link = {**stats, "retries": stats.get("retried", 0), "firmware_link_errors": self.rec.fw_link_errors}
         report.series = self.rec.series
+
+
+def _exact_nearest_mm(arm: Any, desired_mm: list[float]) -> list[float] | None:
+    """The truly nearest reachable point (float64 analytic IK, host side), to judge the
+    firmware's answer; None when ik_net's engine is not available."""
+    try:
+        from ik_net.engines import solve
+    except ImportError:
+        return None
+    r = solve(arm, np.asarray([desired_mm], dtype=float) / 1000.0)
+    return [round(float(v) * 1000, 3) for v in r.position_m[0]]

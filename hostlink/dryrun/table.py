@@ -16,7 +16,7 @@ def _num(v: float | None, fmt: str = "{:.3f}") -> str:
 
 def format_table(report: DryRunReport) -> str:
     head = (
-        f"{'#':>2} {'label':<10} {'desired x y z (mm)':>23}  {'reached (plant)':>23}  "
+        f"{'#':>2} {'label':<14} {'desired x y z (mm)':>23}  {'reached (plant)':>23}  "
         f"{'reached (feedback)':>23}  {'err mm':>7} {'fb err':>7} {'paper':>6} {'settle s':>8} "
         f"{'clamps':>6}  status / faults"
     )
@@ -38,7 +38,7 @@ def format_table(report: DryRunReport) -> str:
         if w.clamp_distance_mm is not None:
             status += f" ({w.clamp_distance_mm:.2f} mm from desired; error vs nearest)"
         lines.append(
-            f"{w.index:>2} {w.label[:10]:<10} {_xyz(w.desired_mm):>23}  {_xyz(w.reached_plant_mm):>23}  "
+            f"{w.index:>2} {w.label[:14]:<14} {_xyz(w.desired_mm):>23}  {_xyz(w.reached_plant_mm):>23}  "
             f"{_xyz(w.reached_feedback_mm):>23}  {_num(w.error_mm):>7} {_num(w.feedback_error_mm):>7} "
             f"{_num(w.paper_error_mm, '{:.2f}'):>6} {_num(w.settle_time_s):>8} {w.clamps:>6}  {status}"
         )
