@@ -367,6 +367,10 @@ def evaluate_goals(res, sections: list[str]) -> None:
                           speedup, 1.0, extra_ok=c_mean is not None and c_mean <= 0.02,
                           note=f"C twin mean {_mm(c_mean)} mm, needs <= 0.02"))
         goals.append(Goal("C twin mean error at firmware accuracy", "ik.c_twin.mean_mm", c_mean, 0.02, higher_is_better=False))
+        c_same = res.get("ik.c_twin.same_bits_as_firmware")
+        goals.append(Goal("C twin: same bits as pure-Python firmware", "ik.c_twin.same_bits_as_firmware",
+                          None if c_same is None else float(bool(c_same)), 1.0,
+                          note=f"{res.get('ik.c_twin.bits_checked_n')} targets compared" if c_same is not None else ""))
         fw_us, vec_us = res.get("ik.firmware_py.per_target_us"), res.get("ik.fixed_vec.per_target_us")
         vec_batch = res.get("ik.fixed_vec.batch_targets_per_s")
         same = res.get("ik.fixed_vec.same_bits_as_firmware")
@@ -471,7 +475,8 @@ def render_report(res, out: dict) -> str:
     )
     for title, header, rows in res.tables:
         parts.append(render_table(title, header, rows))
-    other = [k for k in res.figures if not k.startswith(("ik.", "bench."))]
+    derived = [k for k in res.figures if k.startswith("ik.") and k.endswith(("_x", "same_bits_as_firmware"))]
+    other = derived + [k for k in res.figures if not k.startswith(("ik.", "bench."))]
     if other:
         rows = [[k, fmt_stat(res, k)] for k in other]
         parts.append(render_table("Other figures", ["figure", "value [min..max]"], rows))
