@@ -438,18 +438,32 @@ def build_c_twin(arm_name: str) -> Path:
             msg = (proc.stderr or proc.stdout).strip().splitlines()
             raise Skip(f"`armctl export --c` failed: {msg[-1] if msg else 'no armik.c written'}")
         digest = hashlib.sha256(src.read_bytes() + (Path(tmp) / "armik.h").read_bytes()).hexdigest()[:16]
-        cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armsim" / "c_twin" / digest
+        cache = _cache_dir() / digest
         lib = cache / "armik.so"
         if not lib.exists():
             cache.mkdir(parents=True, exist_ok=True)
             for name in ("armik.c", "armik.h"):
                 shutil.copy(Path(tmp) / name, cache / name)
-            cmd = [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-o", str(lib) + ".tmp", str(cache / "armik.c")]
+            part = cache / f"armik.so.{os.getpid()}.tmp"  # unique: parallel benches may build at once
+            cmd = [cc, "-std=c99", "-O2", "-shared", "-fPIC", "-o", str(part), str(cache / "armik.c")]
             built = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
             if built.returncode != 0:
                 raise Skip(f"compiling the C twin failed: {built.stderr.strip()[:200]}")
-            os.replace(str(lib) + ".tmp", lib)
+            os.replace(part, lib)
     return lib
+
+
+def _cache_dir() -> Path:
+    """~/.cache/armsim/c_twin (XDG_CACHE_HOME honoured), or a temp dir where that is read-only."""
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armsim" / "c_twin"
+    try:
+        base.mkdir(parents=True, exist_ok=True)
+        probe = base / f".probe{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+        return base
+    except OSError:
+        return Path(tempfile.gettempdir()) / f"armsim_c_twin_{os.getuid()}"
 
 
 def engine_c_twin(arm, cfg: IkConfig) -> Engine:
@@ -813,10 +827,12 @@ def c_twin_instructions(arm_name: str, targets: np.ndarray) -> float:
     if not exe.exists():
         (src_dir / "driver.c").write_text(CALLGRIND_DRIVER)
         cc = shutil.which(os.environ.get("CC", "cc")) or "cc"
-        cmd = [cc, "-std=c99", "-O2", "-I", str(src_dir), "-o", str(exe), str(src_dir / "driver.c"), str(src_dir / "armik.c")]
+        part = src_dir / f"callgrind_driver.{os.getpid()}.tmp"
+        cmd = [cc, "-std=c99", "-O2", "-I", str(src_dir), "-o", str(part), str(src_dir / "driver.c"), str(src_dir / "armik.c")]
         built = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         if built.returncode != 0:
             raise Skip(f"compiling the callgrind driver failed: {built.stderr.strip()[:200]}")
+        os.replace(part, exe)
     with tempfile.TemporaryDirectory(prefix="callgrind_") as tmp:
         out = Path(tmp) / "cg.out"
         feed = "\n".join(f"{a} {b} {c}" for a, b, c in targets) + "\n"
