@@ -24,8 +24,8 @@ load                  2       a table constant or a stacked variable
 ====================  ======  ==================================================
 
 Per-solve totals come from these counts and the path the solver took (steps, solves):
-``cycles = BASE + NETWORK + (steps + 1) * FK + steps * STEP + solves * SOLVE`` (the firmware
-solver reports exactly this for every solve).
+``cycles = BASE + NETWORK + (steps + 1) * FK + steps * STEP + solves * SOLVE`` (+ PROJECT for a
+target beyond the reach sphere); the firmware solver reports exactly this for every solve.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def network_ops(layer_sizes: tuple[int, ...]) -> Counter:
 def sincos_ops() -> Counter:
     # mdeg -> BAM (SMULL + round shift), quadrant logic, interpolation: for sin and cos
     one = Counter(alu=9, branch=2, lookup=1, mul=1)
-    return Counter(mul=1, alu=3) + one + one
+    return Counter(mul64=1, alu=3) + one + one
 
 
 def fk_ops() -> Counter:
@@ -121,7 +121,13 @@ def solve_ops_2x2() -> Counter:
 
 
 def base_ops() -> Counter:
-    return Counter(call=2, alu=12, branch=6, load=8)  # entry, target saturation, status flags
+    # entry, target saturation, reach-sphere test (3 squares), status flags
+    return Counter(call=2, alu=16, branch=7, load=8, mul=3)
+
+
+def project_ops() -> Counter:
+    """A target beyond the reach sphere: integer sqrt (up to 31 iterations) and 3 divides."""
+    return Counter(alu=31 * 5 + 8, branch=31 + 2, mul64=3, div64=3)
 
 
 @dataclass(frozen=True)
@@ -131,9 +137,11 @@ class CycleConstants:
     fk: int
     step: int
     solve: int
+    project: int
 
-    def solve_cycles(self, steps: int, solves: int) -> int:
-        return self.base + self.network + (steps + 1) * self.fk + steps * self.step + solves * self.solve
+    def solve_cycles(self, steps: int, solves: int, projected: bool = False) -> int:
+        c = self.base + self.network + (steps + 1) * self.fk + steps * self.step + solves * self.solve
+        return c + (self.project if projected else 0)
 
 
 def cycle_constants(layer_sizes: tuple[int, ...]) -> CycleConstants:
@@ -143,6 +151,7 @@ def cycle_constants(layer_sizes: tuple[int, ...]) -> CycleConstants:
         fk=cycles(fk_ops()),
         step=cycles(step_ops()),
         solve=cycles(solve_ops_2x2()),
+        project=cycles(project_ops()),
     )
 
 

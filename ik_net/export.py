@@ -100,6 +100,7 @@ def constants(ft: FixedTables) -> dict[str, object]:
         CYCLES_FK=cyc.fk,
         CYCLES_STEP=cyc.step,
         CYCLES_SOLVE=cyc.solve,
+        CYCLES_PROJECT=cyc.project,
     )
     return out
 
@@ -129,7 +130,7 @@ def header_lines(ft: FixedTables) -> list[str]:
         "  head    q_mdeg = OUT_LOWER_MDEG + ((t_q15 + 32768) * OUT_RANGE_MDEG >> 16)",
         f"  sin/cos Q1.30: quarter wave, {1 << SIN_SEG_BITS} segments ({len(ft.sin_table_q30)} entries), "
         f"linear interpolation; worst-case error {ft.sin_max_err:.2e} (2^20 angles)",
-        "  angles  mdeg -> 32-bit binary angle: mdeg * 48867182 >> 12 (2^32 per turn)",
+        "  angles  mdeg -> 32-bit binary angle: mdeg * 200159983439 >> 24 (2^32 per turn, exact at 90 deg multiples)",
     ]
     return lines
 
@@ -224,6 +225,7 @@ def render_c(ft: FixedTables, arm: Arm) -> tuple[str, str]:
         "D1_UM": _c_int64(g.d1_um),
         "SGN": g.sgn,
         "JAC_SHIFT": g.jac_shift,
+        "REACH_UM": _c_int64(g.reach_um),
         "RAD_TO_MDEG": _c_int64(refine.RAD_TO_MDEG),
         "Y_FRAC": refine.Y_FRAC,
         "YAW_FRAC": refine.YAW_FRAC,
@@ -231,7 +233,7 @@ def render_c(ft: FixedTables, arm: Arm) -> tuple[str, str]:
     }
     for key in ("MAX_STEPS", "MAX_STEPS_SLOW", "MAX_STEPS_PITCH", "STOP_UM2", "REACH_TOL_UM", "E_MAX_UM",
                 "MAX_STEP_MDEG", "LAMBDA2_J", "LAMBDA2_YAW_UM2", "TARGET_LIMIT_UM",
-                "CYCLES_BASE", "CYCLES_NETWORK", "CYCLES_FK", "CYCLES_STEP", "CYCLES_SOLVE"):
+                "CYCLES_BASE", "CYCLES_NETWORK", "CYCLES_FK", "CYCLES_STEP", "CYCLES_SOLVE", "CYCLES_PROJECT"):
         defines[key] = _c_int64(c[key]) if key in ("LAMBDA2_J", "LAMBDA2_YAW_UM2", "E_MAX_UM", "TARGET_LIMIT_UM", "STOP_UM2") else c[key]
     parts.append("")
     parts += [f"#define {k} {v}" for k, v in defines.items() if k != "REACH_TOL_UM"]

@@ -53,6 +53,23 @@ def recip_q30(den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (1 << 30) // d, s
 
 
+def isqrt_vec(n: np.ndarray) -> np.ndarray:
+    """fixed.isqrt, element-wise (0 <= n < 2^62)."""
+    n = n.copy()
+    res = np.zeros_like(n)
+    bit = np.full_like(n, 1 << 60)
+    for _ in range(31):
+        high = bit > n
+        bit = np.where(high, bit >> 2, bit)
+    for _ in range(31):
+        live = bit != 0
+        take = live & (n >= res + bit)
+        n = np.where(take, n - (res + bit), n)
+        res = np.where(take, (res >> 1) + bit, np.where(live, res >> 1, res))
+        bit = bit >> 2
+    return res
+
+
 def tanh_q12_to_q15_vec(x: np.ndarray, table: np.ndarray, seg_shift: int) -> np.ndarray:
     """nn.tanh_q12_to_q15."""
     lim = 8 << 12
@@ -316,9 +333,10 @@ class VecSolver:
         target = np.minimum(np.maximum(raw, -lim), lim)
         saturated = (target != raw).any(axis=1)
         n = len(target)
-        qn = self.network_mdeg(target)
+        goal, projected = self._project(target)
+        qn = self.network_mdeg(goal)
         q = [qn[:, j].copy() for j in range(4)]
-        tx, ty, tz = (target[:, j].copy() for j in range(3))
+        tx, ty, tz = (goal[:, j].copy() for j in range(3))
         c3t = None
         max_steps = t.MAX_STEPS
         if pm is not None:
@@ -370,14 +388,32 @@ class VecSolver:
             solves += self._step(q, p, tx, ty, tz, c3t)
             steps += 1
         qo = np.stack(out_q, axis=1)
+        reached = np.stack(out_r, axis=1)
+        if projected.any():
+            e = target[projected] - reached[projected]
+            err2_out[projected] = (e * e).sum(axis=1)
         status = np.where((err2_out > reach2) | ~pitch_ok_out, 1, 0)
         on_limit = ((qo == self.lower) | (qo == self.upper)).any(axis=1)
         status |= np.where(saturated | on_limit, 2, 0)
         cycles = (
             t.CYCLES_BASE + t.CYCLES_NETWORK + (steps_out + 1) * t.CYCLES_FK
-            + steps_out * t.CYCLES_STEP + solves_out * t.CYCLES_SOLVE
+            + steps_out * t.CYCLES_STEP + solves_out * t.CYCLES_SOLVE + projected * t.CYCLES_PROJECT
         )
-        return status.astype(I64), qo, np.stack(out_r, axis=1), cycles
+        return status.astype(I64), qo, reached, cycles
+
+    def _project(self, target: np.ndarray):
+        """kin.project_to_reach."""
+        g = self.g
+        v = target - np.array([0, 0, g.d1_um], dtype=I64)
+        d2 = (v * v).sum(axis=1)
+        r = g.reach_um
+        far = d2 > r * r
+        if not far.any():
+            return target, far
+        goal = target.copy()
+        d = isqrt_vec(d2[far])[:, None]
+        goal[far] = div_trunc(v[far] * r, d) + np.array([0, 0, g.d1_um], dtype=I64)
+        return goal, far
 
 
 _SOLVERS: dict[str, VecSolver] = {}

@@ -16,7 +16,7 @@ Formats (Qm.n: n fractional bits; int64 accumulators; round-to-nearest shifts; s
           worst-case error 6.67e-05 (exhaustive over every Q12 input)
   head    q_mdeg = OUT_LOWER_MDEG + ((t_q15 + 32768) * OUT_RANGE_MDEG >> 16)
   sin/cos Q1.30: quarter wave, 256 segments (257 entries), linear interpolation; worst-case error 4.71e-06 (2^20 angles)
-  angles  mdeg -> 32-bit binary angle: mdeg * 48867182 >> 12 (2^32 per turn)
+  angles  mdeg -> 32-bit binary angle: mdeg * 200159983439 >> 24 (2^32 per turn, exact at 90 deg multiples)
 """
 
 TABLES_FORMAT = 1
@@ -171,8 +171,9 @@ MAX_STEP_MDEG = 20000
 LAMBDA2_J = 1024
 LAMBDA2_YAW_UM2 = 1048576
 TARGET_LIMIT_UM = 4194304
-CYCLES_BASE = 58
+CYCLES_BASE = 68
 CYCLES_NETWORK = 2687
-CYCLES_FK = 232
+CYCLES_FK = 240
 CYCLES_STEP = 162
 CYCLES_SOLVE = 160
+CYCLES_PROJECT = 571

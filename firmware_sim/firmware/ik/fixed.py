@@ -45,6 +45,13 @@ def div_trunc(num: int, den: int) -> int:
     return q if (num >= 0) == (den >= 0) else -q
 
 
+def div_round(num: int, den: int) -> int:
+    """``num / den`` rounded to nearest, ties away from zero (den != 0), via div_trunc."""
+    if (num >= 0) == (den >= 0):
+        return div_trunc(2 * num + den, 2 * den)
+    return div_trunc(2 * num - den, 2 * den)
+
+
 def round_shift(x: int, shift: int) -> int:
     """``x / 2^shift`` rounded to nearest, ties up (shift >= 0): ``(x + 2^(shift-1)) >> shift``."""
     if shift <= 0:
@@ -69,6 +76,22 @@ def recip_q30(den: int) -> tuple[int, int]:
     if d < 1:
         d = 1
     return div_trunc(1 << 30, d), s
+
+
+def isqrt(n: int) -> int:
+    """floor(sqrt(n)) for 0 <= n < 2^62, bit by bit (two bits of n per iteration)."""
+    res = 0
+    bit = 1 << 60
+    while bit > n:
+        bit >>= 2
+    while bit:
+        if n >= res + bit:
+            n -= res + bit
+            res = (res >> 1) + bit
+        else:
+            res >>= 1
+        bit >>= 2
+    return res
 
 
 def mul_q30_round(a: int, b_q30: int) -> int:

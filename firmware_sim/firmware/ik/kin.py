@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from firmware_sim.firmware.ik.fixed import round_shift
+from firmware_sim.firmware.ik.fixed import div_trunc, isqrt, round_shift
 from firmware_sim.firmware.ik.trig import cos_bam_q30, mdeg_to_bam, sin_bam_q30
 
 MAX_REACH_UM = 1 << 21  # 2.1 m: keeps every FK and Jacobian product inside int64
@@ -37,6 +37,7 @@ class ArmGeom:
     lower_mdeg: tuple[int, int, int, int]
     upper_mdeg: tuple[int, int, int, int]
     jac_shift: int  # Jacobian unit = 2^jac_shift um/rad
+    reach_um: int  # |a1| + |a2| + |a3| + |a4|: no tip is farther from (0, 0, d1)
 
 
 def jac_shift(reach_um: int) -> int:
@@ -70,7 +71,23 @@ def arm_geom(arm) -> ArmGeom:
         lower_mdeg=tuple(arm.LOWER_MDEG),
         upper_mdeg=tuple(arm.UPPER_MDEG),
         jac_shift=jac_shift(reach),
+        reach_um=reach,
     )
+
+
+def project_to_reach(g: ArmGeom, target: tuple[int, int, int]) -> tuple[tuple[int, int, int], bool]:
+    """A target beyond the reach sphere, pulled onto it along the ray from (0, 0, d1): the
+    seed and goal for its nearest reachable point (the network never saw such inputs, and
+    the damped steps would crawl towards the boundary). Returns (goal, projected)."""
+    vx = target[0]
+    vy = target[1]
+    vz = target[2] - g.d1_um
+    d2 = vx * vx + vy * vy + vz * vz
+    r = g.reach_um
+    if d2 <= r * r:
+        return target, False
+    d = isqrt(d2)
+    return (div_trunc(vx * r, d), div_trunc(vy * r, d), g.d1_um + div_trunc(vz * r, d)), True
 
 
 @dataclass

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from firmware_sim.firmware.ik.fixed import sat
-from firmware_sim.firmware.ik.kin import ArmGeom, FkParts, arm_geom, fk_parts
+from firmware_sim.firmware.ik.fixed import div_round, sat
+from firmware_sim.firmware.ik.kin import ArmGeom, FkParts, arm_geom, fk_parts, project_to_reach
 from firmware_sim.firmware.ik.nn import network_mdeg
 from firmware_sim.firmware.ik.refine import refine_step, slaved_wrist_mdeg, wrap180_mdeg
 
@@ -45,6 +45,7 @@ class IkSolution:
 
 
 TABLES_FORMAT = 1  # bump with any change of the tables' meaning
+SNAP_SEARCH_US = 2  # snap_pulses: +-2 us on each pitch joint (125 integer FKs)
 
 
 class IkSolver:
@@ -84,7 +85,8 @@ class IkSolver:
         lim = t.TARGET_LIMIT_UM
         target = (sat(int(x_um), -lim, lim), sat(int(y_um), -lim, lim), sat(int(z_um), -lim, lim))
         saturated = target != (x_um, y_um, z_um)
-        q = network_mdeg(target, t)
+        goal, projected = project_to_reach(g, target)
+        q = network_mdeg(goal, t)
         c3_target = None
         max_steps = t.MAX_STEPS
         if pitch_mdeg is not None:
@@ -96,20 +98,24 @@ class IkSolver:
         reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
         while True:
             p = fk_parts(g, q, self._sin, self._seg_bits)
-            err2 = _err2(p, target)
+            err2 = _err2(p, goal)
             pitch_ok = c3_target is None or wrap180_mdeg(p.c3_mdeg - c3_target) == 0
             if pitch_ok and err2 <= t.STOP_UM2:
                 break
             if steps >= max_steps and (steps >= t.MAX_STEPS_SLOW or err2 <= reach2):
                 break
-            solves += refine_step(g, t, q, p, target, c3_target)
+            solves += refine_step(g, t, q, p, goal, c3_target)
             steps += 1
         status = STATUS_REACHED
+        if projected:
+            err2 = _err2(p, target)
         if err2 > reach2 or not pitch_ok:
             status |= STATUS_UNREACHABLE
         if saturated or any(q[j] in (g.lower_mdeg[j], g.upper_mdeg[j]) for j in range(4)):
             status |= STATUS_CLAMPED
         cycles = t.CYCLES_BASE + t.CYCLES_NETWORK + (steps + 1) * t.CYCLES_FK + steps * t.CYCLES_STEP + solves * t.CYCLES_SOLVE
+        if projected:
+            cycles += t.CYCLES_PROJECT
         return IkSolution(status, (q[0], q[1], q[2], q[3]), (p.x_um, p.y_um, p.z_um), cycles)
 
     def armik_solve(self, target_um, joints_mdeg_out: list) -> int:
@@ -118,6 +124,67 @@ class IkSolver:
         for j in range(4):
             joints_mdeg_out[j] = sol.joints_mdeg[j]
         return sol.status
+
+    def snap_pulses(
+        self,
+        joints_mdeg,
+        target_um,
+        pulse_at_lower_us,
+        pulse_at_upper_us,
+        lower_mdeg,
+        upper_mdeg,
+        search_us: int = SNAP_SEARCH_US,
+    ) -> tuple[int, int, int, int]:
+        """Integer servo pulses (1 us steps) whose joint angles land the tip closest to the
+        target.
+
+        Plain rounding of each joint's pulse leaves up to half a step per joint (about
+        0.05 deg, 0.2 mm at the tip); the pitch joints are redundant, so a neighbouring
+        pulse on one can cancel another's rounding. The base yaw keeps its rounded pulse
+        (no pitch joint moves the tip sideways); the three pitch joints search
+        +-``search_us`` around theirs, judged by the integer FK of the angles those pulses
+        command (the calibration's linear map, rounded to mdeg). Pulses stay within the
+        calibrated range. Deterministic: ties keep the first candidate (rounded first).
+        """
+        lo_p = [min(pulse_at_lower_us[j], pulse_at_upper_us[j]) for j in range(4)]
+        hi_p = [max(pulse_at_lower_us[j], pulse_at_upper_us[j]) for j in range(4)]
+        base = []
+        for j in range(4):
+            q = sat(int(joints_mdeg[j]), lower_mdeg[j], upper_mdeg[j])
+            span_us = pulse_at_upper_us[j] - pulse_at_lower_us[j]
+            p = pulse_at_lower_us[j] + div_round((q - lower_mdeg[j]) * span_us, upper_mdeg[j] - lower_mdeg[j])
+            base.append(sat(p, lo_p[j], hi_p[j]))
+
+        def angle(j: int, p: int) -> int:
+            span_us = pulse_at_upper_us[j] - pulse_at_lower_us[j]
+            return lower_mdeg[j] + div_round((p - pulse_at_lower_us[j]) * (upper_mdeg[j] - lower_mdeg[j]), span_us)
+
+        tx, ty, tz = (int(v) for v in target_um[:3])
+        offsets = [0]
+        for d in range(1, search_us + 1):
+            offsets += [d, -d]
+        best = None
+        best_e2 = -1
+        a0 = angle(0, base[0])
+        for d1 in offsets:
+            p1 = base[1] + d1
+            if not lo_p[1] <= p1 <= hi_p[1]:
+                continue
+            a1 = angle(1, p1)
+            for d2 in offsets:
+                p2 = base[2] + d2
+                if not lo_p[2] <= p2 <= hi_p[2]:
+                    continue
+                a2 = angle(2, p2)
+                for d3 in offsets:
+                    p3 = base[3] + d3
+                    if not lo_p[3] <= p3 <= hi_p[3]:
+                        continue
+                    x, y, z = self.fk_um((a0, a1, a2, angle(3, p3)))
+                    e2 = (x - tx) * (x - tx) + (y - ty) * (y - ty) + (z - tz) * (z - tz)
+                    if best is None or e2 < best_e2:
+                        best, best_e2 = (base[0], p1, p2, p3), e2
+        return best
 
     def network_mdeg(self, target_um) -> list[int]:
         """The network's answer alone (no refinement), inside the limits by construction."""

@@ -13,14 +13,16 @@ from __future__ import annotations
 from firmware_sim.firmware.ik.fixed import UINT32_MASK, round_shift
 
 QUARTER_BAM = 1 << 30
-# round(2^44 / 360000): BAM per mdeg in Q12. Relative error 9e-9, i.e. < 0.004 mdeg over
-# +-400 deg, the largest angle the FK forms.
-MDEG_TO_BAM_MULT = 48867182
-MDEG_TO_BAM_SHIFT = 12
+# round(2^56 / 360000): BAM per mdeg in Q24 (a 38-bit constant: a 32 x 64 multiply). Its error
+# is 0.003 BAM per quarter turn, so every multiple of 90 deg up to +-16000 deg maps exactly
+# onto a quadrant edge (k * 2^30) and the error stays below 1e-9 deg.
+MDEG_TO_BAM_MULT = 200159983439
+MDEG_TO_BAM_SHIFT = 24
+MDEG_MAX = 1 << 24  # domain of mdeg_to_bam (products stay below 2^63); the FK forms < 2^20
 
 
 def mdeg_to_bam(angle_mdeg: int) -> int:
-    """Millidegrees (|angle| < 2^31) to a uint32 binary angle, rounded to nearest."""
+    """Millidegrees (|angle| < 2^24) to a uint32 binary angle, rounded to nearest."""
     return round_shift(angle_mdeg * MDEG_TO_BAM_MULT, MDEG_TO_BAM_SHIFT) & UINT32_MASK
 
 
