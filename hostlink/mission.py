@@ -11,7 +11,8 @@ A mission is a list of ``[[step]]`` tables, each one of::
     dwell_s = S                  # alone: just wait
 
 Every step may set ``label``, ``speed_pct``, ``dwell_s``, ``settle_timeout_s``,
-``allow_clamp`` and ``measure`` (report this point's error; default true for targets).
+``allow_clamp``, ``trim`` (dead-band trim from ADC feedback) and ``measure`` (report this
+point's error; default true for targets).
 ``[defaults]`` sets those for every step. Errors name the file and the line of the step.
 """
 
@@ -27,7 +28,7 @@ from pathlib import Path
 MISSIONS_PACKAGE = "hostlink.missions"
 DEFAULT_MISSION = "paper7"
 STEP_KINDS = ("move", "joints", "line", "circle", "pick_place", "home")
-STEP_OPTIONS = {"label", "speed_pct", "dwell_s", "settle_timeout_s", "allow_clamp", "measure", "pitch", "linear"}
+STEP_OPTIONS = {"label", "speed_pct", "dwell_s", "settle_timeout_s", "allow_clamp", "trim", "measure", "pitch", "linear"}
 
 
 class MissionError(ValueError):
@@ -40,6 +41,7 @@ class StepOptions:
     dwell_s: float = 0.3
     settle_timeout_s: float = 3.0
     allow_clamp: bool = False
+    trim: bool = False  # after settling, correct the servos' dead band from ADC feedback (one extra move)
 
 
 @dataclass(frozen=True)
@@ -143,10 +145,11 @@ def _parse_options(table: dict, base: StepOptions, source: str, line: int) -> St
             if not 0 <= value <= 600:
                 raise MissionError(f"{where}: {key} = {value}: expected 0..600 seconds")
             opts = replace(opts, **{key: float(value)})
-    if "allow_clamp" in table:
-        if not isinstance(table["allow_clamp"], bool):
-            raise MissionError(f"{where}: allow_clamp: expected true or false")
-        opts = replace(opts, allow_clamp=table["allow_clamp"])
+    for key in ("allow_clamp", "trim"):
+        if key in table:
+            if not isinstance(table[key], bool):
+                raise MissionError(f"{where}: {key}: expected true or false")
+            opts = replace(opts, **{key: table[key]})
     return opts
 
 

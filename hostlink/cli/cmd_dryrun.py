@@ -36,6 +36,8 @@ def register(sub: Any) -> None:
     p.add_argument("--node", type=int, default=1, help="firmware node id (default 1)")
     p.add_argument("--report", metavar="DIR", help="write report.json, series.json, the traffic log and PNGs here")
     p.add_argument("--no-plots", action="store_true", help="with --report: skip the PNGs")
+    p.add_argument("--trim", action="store_true",
+                   help="after each waypoint settles, correct the servos' dead band from ADC feedback (one small extra move)")
     p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock (same results)")
     dev = p.add_argument_group("real device")
     sel = dev.add_mutually_exclusive_group()
@@ -107,7 +109,7 @@ def cmd_dryrun(args: argparse.Namespace) -> int:
         report = dryrun(
             mission, transport=args.transport, arm=args.arm, plant=args.plant, servo=args.servo, seed=args.seed,
             node=args.node, device_url=device, dry=args.dry, realtime=args.realtime, log=log,
-            key_file=args.key_file, progress=progress,
+            key_file=args.key_file, progress=progress, trim=args.trim,
         )
     except DryRunError as exc:
         raise CliError(str(exc), exit_code=1) from exc

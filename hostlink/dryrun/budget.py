@@ -3,7 +3,8 @@
 The chain, each stage a tip position in metres::
 
     target ─IK─► FK(IK joints) ─quantisation─► FK(angles of the integer pulses)
-           ─deadband─► FK(where the servo horns rest) ─dynamics─► measured tip
+           ─trim─► FK(pulses after the dead-band trim, if any)
+           ─deadband─► FK(where unloaded servo horns rest) ─dynamics─► measured tip
 
 Each part is the vector from one stage to the next, so the parts add up (as vectors) to the
 measured error exactly when the last stage IS the measurement. Magnitudes do not add (parts
@@ -14,6 +15,8 @@ stage the budget can explain; whatever is left is ``unexplained``.
 - IK: the firmware's solved joints (its final commanded joints, 1 mdeg) vs the exact target.
 - quantisation: those joints expressed as 1 us servo pulses (the pulses the firmware really
   output, so pulse snapping along the redundancy shows up here as a smaller part).
+- trim: the host's dead-band correction from ADC feedback (zero unless ``trim`` is on):
+  it points against the dead band part and cancels most of it.
 - deadband: where the servo horns came to rest (plant joint angles) vs the pulses' angles;
   with a kinematic plant this is dead band plus any unfinished settling.
 - dynamics: the plant's measured tip vs FK of the servos' static rest angles (physics plant:
@@ -27,14 +30,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-PARTS = ("ik", "quantisation", "deadband", "dynamics")
+PARTS = ("ik", "quantisation", "trim", "deadband", "dynamics")
 
 
 @dataclass(frozen=True)
 class Budget:
     """One waypoint's budget. Vectors in metres; ``*_mm`` magnitudes in millimetres."""
 
-    stages_m: dict[str, np.ndarray]  # "target", "ik", "pulses", "servo", "measured"
+    stages_m: dict[str, np.ndarray]  # "target", "ik", "pulses", "trimmed", "servo", "measured"
     parts_m: dict[str, np.ndarray]  # PARTS -> vector (m)
 
     @property
@@ -68,14 +71,17 @@ def decompose(
     target_m: Sequence[float],
     ik_m: Sequence[float],
     pulses_m: Sequence[float],
+    trimmed_m: Sequence[float],
     servo_m: Sequence[float],
     measured_m: Sequence[float],
 ) -> Budget:
-    """Split ``measured - target`` into the four sequential parts."""
+    """Split ``measured - target`` into the sequential parts (``trimmed_m`` = ``pulses_m``
+    when no dead-band trim ran)."""
     stages = {
         "target": np.asarray(target_m, dtype=float),
         "ik": np.asarray(ik_m, dtype=float),
         "pulses": np.asarray(pulses_m, dtype=float),
+        "trimmed": np.asarray(trimmed_m, dtype=float),
         "servo": np.asarray(servo_m, dtype=float),
         "measured": np.asarray(measured_m, dtype=float),
     }

@@ -55,6 +55,8 @@ class WaypointResult:
     plant_deg: list[float] | None = None
     feedback_deg: list[float] | None = None
     pulses_us: list[int] | None = None
+    trim_us: list[float] | None = None  # dead-band trim applied per joint (pulse units), when trim is on
+    trim_settle_s: float | None = None
     sag_deg: list[float] | None = None  # physics plant: commanded minus actual angle per joint
     budget: dict | None = None
     rounding_error_mm: float | None = None  # plain 1 us rounding of the commanded joints, for the snap gain

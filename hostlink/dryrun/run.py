@@ -30,6 +30,7 @@ def dryrun(
     log: str | None = None,
     key_file: str | None = None,
     progress: Any = None,
+    trim: bool = False,
 ) -> DryRunReport:
     from ik_net.arm import ArmConfigError, load_arm
 
@@ -53,7 +54,7 @@ def dryrun(
     )
     try:
         runner = MissionRunner(link.client, link.clock, arm_model, link.probe,
-                               RunOptions(progress=progress, deadband_us=_deadband_us(servo) if sim else None))
+                               RunOptions(progress=progress, deadband_us=_deadband_us(servo) if sim else None, trim=trim))
         try:
             runner.run(mission, report)
         except ArmLinkError as exc:

@@ -31,7 +31,8 @@ from hostlink.mission import Action, Mission
 POLL_S = 0.02  # status poll period (clock time)
 SETTLE_WINDOW_S = 0.1  # settled: the tip stays within SETTLE_TOL_M (5 um) for this long
 SETTLE_TOL_M = 5e-6
-MOTION_MARGIN_S = 5.0  # on top of the firmware's planned duration, before calling it a timeout
+MOTION_MARGIN_S = 5.0
+TRIM_MIN_US = 0.75  # a feedback shortfall below this is ADC noise, not dead band  # on top of the firmware's planned duration, before calling it a timeout
 
 
 class Clock(Protocol):
@@ -56,6 +57,7 @@ class Probe(Protocol):
 class RunOptions:
     progress: Callable[[int, int, str], None] | None = None  # (done, total, label)
     deadband_us: float | None = None  # the servo datasheet's dead band, for the budget's model check
+    trim: bool = False  # dead-band trim from ADC feedback on every waypoint (else per mission step)
 
 
 class WallClock:
@@ -80,12 +82,14 @@ class _Recorder:
         }
         self.target_m: np.ndarray | None = None
         self.last_tm: Any = None
+        self.tm_log: list[Any] = []
         self.cycles: list[int] = []
         self.overruns = 0
         self.fw_link_errors = 0
 
     def on_telemetry(self, tm: Any) -> None:
         self.last_tm = tm
+        self.tm_log.append(tm)
         self.cycles.append(tm.cycles_per_tick)
         self.overruns = max(self.overruns, tm.tick_overruns)
         self.fw_link_errors = max(self.fw_link_errors, tm.link_errors)
@@ -125,6 +129,8 @@ class MissionRunner:
         self.options = options or RunOptions()
         self.rec = _Recorder(arm, probe)
         self._before_us = np.zeros(arm.dof)
+        self._tm_mark = 0
+        self._hold_window = (0.0, 0.0)
 
     # -- time ----------------------------------------------------------------------------------
     def advance(self, seconds: float) -> None:
@@ -219,26 +225,9 @@ class MissionRunner:
             ack = self._send(action)
         except ArmNack as nack:
             return self._refused(action, result, nack) if index else self._raise_unmeasured(action, nack)
-        planned_s = max(0, ack.result) / 1000.0
-        try:
-            st = self._wait_motion(planned_s + MOTION_MARGIN_S)
-        except ArmTimeoutError as exc:
-            result.status, result.message = "timeout", str(exc)
-            return result if index else self._raise_unmeasured(action, exc)
-        if st.state in ("FAULT", "ESTOP"):
-            result.status = "fault"
-            result.faults = list(st.faults) or [st.last_fault]
-            result.message = f"firmware went to {st.state}"
-            self._measure(result, target, st)
+        st = self._hold(action, result, ack, t_cmd)
+        if st is None:  # timeout or fault while moving
             return result if index else self._raise_unmeasured(action, ArmLinkError(result.message))
-        settle = self._settle(action.options.settle_timeout_s)
-        result.settle_time_s = round(self.clock.now() - t_cmd, 4) if settle else None
-        k0 = len(self.rec.series["tip_mm"])
-        self.advance(action.options.dwell_s)
-        held = np.asarray(self.rec.series["tip_mm"][k0:], dtype=float)
-        if len(held) > 1:  # how much the tip still moves while holding (hunting, sag creep)
-            result.hold_jitter_mm = round(float(np.max(np.linalg.norm(held - held.mean(axis=0), axis=1))), 6)
-        st = self.client.status()
         result.clamps = st.clamps - before.clamps
         new_faults = [f for f in st.faults if f not in before.faults]  # flags stay latched: report new ones
         if action.options.allow_clamp and (result.clamps or "UNREACHABLE" in new_faults):
@@ -255,12 +244,93 @@ class MissionRunner:
             result.message = f"firmware went to {st.state} while holding ({', '.join(st.faults) or st.last_fault})"
             if not index:
                 return self._raise_unmeasured(action, ArmLinkError(result.message))
-        if not settle and result.status != "fault":
-            result.message = f"servos still moving after settle_timeout_s = {action.options.settle_timeout_s:g} s"
         if not index:
             return None
-        self._measure(result, target, st)
+        ik_q = self._commanded(self.rec.last_tm, st)  # the firmware's solution, before any trim
+        pulses0 = self._pulses_now()
+        if (action.options.trim or self.options.trim) and result.status in ("reached", "clamped"):
+            st = self._trim(action, result, pulses0) or st
+        self._measure(result, target, st, ik_q, pulses0)
         return result
+
+    def _hold(self, action: Action, result: WaypointResult, ack: Any, t_cmd: float) -> Any | None:
+        """Wait for the motion to end and the servos to settle, dwell, and return the status
+        (None, with result.status set, if the move timed out or faulted)."""
+        planned_s = max(0, ack.result) / 1000.0
+        try:
+            st = self._wait_motion(planned_s + MOTION_MARGIN_S)
+        except ArmTimeoutError as exc:
+            result.status, result.message = "timeout", str(exc)
+            return None
+        if st.state in ("FAULT", "ESTOP"):
+            result.status = "fault"
+            result.faults = list(st.faults) or [st.last_fault]
+            result.message = f"firmware went to {st.state} while moving"
+            self._measure(result, None, st)
+            return None
+        settle = self._settle(action.options.settle_timeout_s)
+        result.settle_time_s = round(self.clock.now() - t_cmd, 4) if settle else None
+        if not settle:
+            result.message = f"servos still moving after settle_timeout_s = {action.options.settle_timeout_s:g} s"
+        k0 = len(self.rec.series["tip_mm"])
+        self._tm_mark = len(self.rec.tm_log)
+        t_hold = self.clock.now()
+        self.advance(action.options.dwell_s)
+        self._hold_window = (t_hold, self.clock.now())
+        held = np.asarray(self.rec.series["tip_mm"][k0:], dtype=float)
+        if len(held) > 1:  # how much the tip still moves while holding (hunting, sag creep)
+            result.hold_jitter_mm = round(float(np.max(np.linalg.norm(held - held.mean(axis=0), axis=1))), 6)
+        return self.client.status()
+
+    def _held_feedback_rad(self) -> np.ndarray | None:
+        """ADC feedback averaged over the telemetry of the last dwell (noise averages out)."""
+        if self.probe is not None:
+            # simulated: pick by firmware tick time, not by arrival (over a real pty or socket
+            # telemetry arrives on the client's receive thread, a little after it was sent)
+            t0, t1 = self._hold_window
+            samples = []
+            for tm in reversed(self.rec.tm_log):
+                if tm.time_s < t0 - 1.0:
+                    break
+                if t0 <= tm.time_s <= t1:
+                    samples.append(tm)
+        else:
+            samples = self.rec.tm_log[self._tm_mark:]
+        if not samples:
+            return None
+        return np.mean([tm.meas_rad for tm in samples], axis=0)
+
+    def _trim(self, action: Action, result: WaypointResult, pulses0: np.ndarray) -> Any | None:
+        """Dead-band trim from ADC feedback: the horn rests short of its pulse on the side it
+        came from; command the pulse plus that shortfall, so the servo moves past and stops
+        (half a band short again) on the pulse itself. One extra small move."""
+        fb = self._held_feedback_rad()
+        if fb is None:
+            return None
+        short_us = pulses0 - budget_mod.rad_to_pulses(self.arm, fb)
+        step_us = np.where(np.abs(short_us) >= TRIM_MIN_US, np.round(short_us), 0.0)
+        result.trim_us = [float(v) for v in step_us]
+        if not np.any(step_us):
+            return None
+        # a joint on its calibrated end cannot be pushed past it: it keeps its pulse
+        lo = np.array([j.servo.pulse_min_us for j in self.arm.joints], dtype=float)
+        hi = np.array([j.servo.pulse_max_us for j in self.arm.joints], dtype=float)
+        trimmed = np.clip(pulses0 + step_us, lo, hi)
+        result.trim_us = [float(v) for v in trimmed - pulses0]
+        if not np.any(trimmed != pulses0):
+            return None
+        q = budget_mod.pulses_to_rad(self.arm, trimmed)
+        self._before_us = self._horn_us(None)
+        t_cmd = self.clock.now()
+        try:
+            ack = self.client.move_joints(list(q), speed=action.options.speed_pct / 100.0)
+        except ArmNack as nack:
+            result.message = f"trim refused: {nack}"
+            return None
+        trim_result = WaypointResult(index=0, label="", line=0, kind="joints", status="reached", desired_mm=None)
+        st = self._hold(action, trim_result, ack, t_cmd)
+        result.trim_settle_s = trim_result.settle_time_s
+        return st
 
     def _raise_unmeasured(self, action: Action, exc: Exception):
         raise ArmLinkError(f"{action.label} (line {action.line}): {exc}") from exc
@@ -330,16 +400,23 @@ class MissionRunner:
                 return np.asarray(q, dtype=float)
         return np.asarray(tm.cmd_rad if tm is not None else st.joints_rad, dtype=float)
 
-    def _measure(self, result: WaypointResult, target: np.ndarray | None, st: Any) -> None:
-        arm = self.arm
-        fb_q = np.asarray(st.joints_rad, dtype=float)
+    def _pulses_now(self) -> np.ndarray:
+        if self.probe is not None:
+            return np.asarray(self.probe.pulses_us(), dtype=float)
         tm = self.rec.last_tm
-        if tm is not None:
-            fb_q = np.asarray(tm.meas_rad, dtype=float)
+        return np.asarray(tm.pulses_us if tm is not None else [0] * self.arm.dof, dtype=float)
+
+    def _measure(self, result: WaypointResult, target: np.ndarray | None, st: Any,
+                 ik_q: np.ndarray | None = None, pulses0: np.ndarray | None = None) -> None:
+        arm = self.arm
+        tm = self.rec.last_tm
+        fb_q = self._held_feedback_rad()
+        if fb_q is None:
+            fb_q = np.asarray(tm.meas_rad if tm is not None else st.joints_rad, dtype=float)
         fb_tip = arm.fk(fb_q)
         result.feedback_deg = [round(math.degrees(v), 4) for v in fb_q]
         result.reached_feedback_mm = [round(float(v) * 1000, 4) for v in fb_tip]
-        cmd_q = self._commanded(tm, st)
+        cmd_q = self._commanded(tm, st) if ik_q is None else ik_q
         result.commanded_deg = [round(math.degrees(v), 4) for v in cmd_q]
         if self.probe is not None:
             pulses = np.asarray(self.probe.pulses_us())
@@ -352,7 +429,7 @@ class MissionRunner:
             if sag is not None and sag() is not None:
                 result.sag_deg = [round(math.degrees(v), 4) for v in sag()]
         else:
-            pulses = np.asarray(tm.pulses_us if tm is not None else [0] * arm.dof)
+            pulses = self._pulses_now()
             tip = fb_tip
             rest_q = plant_q = fb_q
             result.error_source = "feedback"
@@ -362,8 +439,10 @@ class MissionRunner:
         result.error_mm = round(float(np.linalg.norm(tip - target) * 1000), 6)
         result.feedback_error_mm = round(float(np.linalg.norm(fb_tip - target) * 1000), 6)
         if self.probe is not None:
+            p0 = pulses if pulses0 is None else pulses0
             b = budget_mod.decompose(
-                target, arm.fk(cmd_q), arm.fk(budget_mod.pulses_to_rad(arm, pulses)), arm.fk(rest_q), tip
+                target, arm.fk(cmd_q), arm.fk(budget_mod.pulses_to_rad(arm, p0)),
+                arm.fk(budget_mod.pulses_to_rad(arm, pulses)), arm.fk(rest_q), tip,
             )
             result.budget = b.as_dict()
             result._budget = b  # type: ignore[attr-defined]  # kept for the summary, not serialised

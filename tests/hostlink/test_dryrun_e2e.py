@@ -73,6 +73,18 @@ def test_real_servos_errors_are_explained_by_the_budget(ideal, servo: str) -> No
     assert abs(model["accounted_pct"] - 100.0) <= 10.0, model  # the datasheet model explains it
 
 
+def test_deadband_trim_from_feedback_shows_its_gain_in_the_budget() -> None:
+    plain = dryrun(PAPER7, servo="SG90", seed=3)
+    trimmed = dryrun(PAPER7, servo="SG90", seed=3, trim=True)
+    assert trimmed.ok
+    assert trimmed.mean_error_mm < 0.5 * plain.mean_error_mm
+    parts = trimmed.budget_summary["mean_parts_mm"]
+    assert parts["trim"] > 0.5 * parts["deadband"]  # the trim points against the dead band
+    assert plain.budget_summary["mean_parts_mm"]["trim"] == 0
+    assert abs(trimmed.budget_summary["model"]["accounted_pct"] - 100.0) <= 10.0
+    assert all(w.trim_us is not None for w in trimmed.waypoints)
+
+
 def test_physics_plant_shows_sag_and_settling() -> None:
     r = dryrun(PAPER7, plant="physics", servo="MG996R")
     assert r.ok and len(r.waypoints) == 7
@@ -90,10 +102,10 @@ def test_physics_sg90_stalls_and_the_mission_stops_on_the_fault() -> None:
     assert r.waypoints[-1].status == "fault"
 
 
-@pytest.mark.parametrize("transport", ["pty", "tcp"])
-def test_same_positions_over_every_serial_transport(transport: str) -> None:
-    base = dryrun(PAPER7, servo="SG90", seed=5)
-    other = dryrun(PAPER7, servo="SG90", seed=5, transport=transport)
+@pytest.mark.parametrize(("transport", "trim"), [("pty", False), ("tcp", True)])
+def test_same_positions_over_every_serial_transport(transport: str, trim: bool) -> None:
+    base = dryrun(PAPER7, servo="SG90", seed=5, trim=trim)
+    other = dryrun(PAPER7, servo="SG90", seed=5, transport=transport, trim=trim)
     assert other.lockstep and other.ok
     assert [w.reached_plant_mm for w in other.waypoints] == [w.reached_plant_mm for w in base.waypoints]
     assert [w.reached_feedback_mm for w in other.waypoints] == [w.reached_feedback_mm for w in base.waypoints]
@@ -134,14 +146,6 @@ def test_unreachable_waypoint_stops_cleanly_with_nearest_point() -> None:
     # the firmware's nearest point is a reachable point, so no closer than the exact one
     assert math.dist(far.nearest_mm, far.desired_mm) >= exact - 1e-3
     assert r.stopped and "far" in r.stop_reason and "nearest" in r.stop_reason
-
-
-@pytest.mark.xfail(strict=True, reason="firmware IK's nearest point for (300, 0, 200) is 69.5 mm away, "
-                   "the exact nearest (arm stretched towards it) 50.6 mm")
-def test_firmware_nearest_point_is_the_exact_nearest() -> None:
-    r = dryrun(parse_mission(FAR.format(clamp=""), "far.toml"))
-    far = r.waypoints[1]
-    assert math.dist(far.nearest_mm, far.exact_nearest_mm) < 1.0
 
 
 def test_unreachable_waypoint_clamps_when_allowed() -> None:

@@ -32,11 +32,12 @@ def test_paper_table2_distances_match_spec() -> None:
 
 def test_budget_parts_sum_to_measured_error() -> None:
     rng = np.random.default_rng(1)
-    stages = rng.normal(size=(5, 3)) * 1e-3
+    stages = rng.normal(size=(6, 3)) * 1e-3
     b = budget.decompose(*stages)
     assert b.residual_mm < 1e-12
-    assert b.total_mm == pytest.approx(np.linalg.norm(stages[4] - stages[0]) * 1000)
-    assert b.part_mm("deadband") == pytest.approx(np.linalg.norm(stages[3] - stages[2]) * 1000)
+    assert b.total_mm == pytest.approx(np.linalg.norm(stages[5] - stages[0]) * 1000)
+    assert b.part_mm("trim") == pytest.approx(np.linalg.norm(stages[3] - stages[2]) * 1000)
+    assert b.part_mm("deadband") == pytest.approx(np.linalg.norm(stages[4] - stages[3]) * 1000)
     # magnitudes do not add: the triangle inequality is all one can say
     assert sum(b.part_mm(n) for n in budget.PARTS) >= b.total_mm
 
