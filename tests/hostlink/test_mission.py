@@ -84,5 +84,5 @@ def test_trim_option() -> None:
     m = parse_mission("[defaults]\ntrim = true\n[[step]]\nmove = [1, 2, 3]\n[[step]]\nmove = [1, 2, 3]\ntrim = false\n")
     assert [a.options.trim for a in m.actions] == [True, False]
     assert parse_mission("[[step]]\nmove = [1, 2, 3]\n").actions[0].options.trim is False
-    with pytest.raises(MissionError, match="m.toml:3: step 1: trim: expected true or false"):
+    with pytest.raises(MissionError, match="m.toml:3: trim: expected true or false"):
         parse_mission("\n\n[[step]]\nmove = [1, 2, 3]\ntrim = 1\n", "m.toml")
