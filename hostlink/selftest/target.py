@@ -1,102 +1,55 @@
-"""A lean simulated board around the real firmware, for the fuzz campaign.
+"""A lean stepping of one ``firmware_sim.sitl.Sitl`` for the fuzz campaign.
 
-It wires the firmware application (``firmware_sim.firmware.app.firmware.Firmware``) to the
-simulated HAL pieces (UART, CAN controller on a simulated bus, PWM timer, flash, e-stop
-GPIO, crypto) and to an *ideal* servo: each ADC channel reads back the last pulse the PWM
-put on the pin, so a commanded motion is measured exactly and no following-error fault
-hides the behaviour under test. The full plant (``firmware_sim.sitl``) is for the fault
-scenarios; fuzzing the link and the command handler only needs the real firmware tick at
-1 kHz, the PWM frame latch at 50 Hz and the invariant check at each latch.
+The Sitl's own ``run_ms`` is the reference; this does the same per millisecond (clock, PWM
+latch into the plant, CAN bus, the MCU's tick with its watchdog and power-loss handling)
+but hands every latched PWM frame to the invariant checker. The plant is the closed-form
+kinematic servo with the ``ideal`` preset, so stepping it costs nothing between frames.
 """
 
 from __future__ import annotations
 
-import importlib
-
-from firmware_sim.firmware.app.firmware import Firmware
-from firmware_sim.hal.interfaces import Hal
-from firmware_sim.hal.sim_can import SimCanBus
-from firmware_sim.hal.sim_flash import SimFlash
-from firmware_sim.hal.sim_periph import (
-    SimAdc,
-    SimClock,
-    SimCpu,
-    SimCrypto,
-    SimGpio,
-    SimPwm,
-    SimWatchdog,
-)
-from firmware_sim.hal.sim_uart import SimUart
-
-ADC_FULL_SCALE = 4095
-ADC_US_AT_ZERO = 500  # the board's potentiometer wiring (firmware.py: ADC_PULSE_AT_ZERO_US)
-ADC_US_SPAN = 2000
-FRAME_US = 20_000
-
 
 class FuzzBoard:
-    """One simulated MCU: ``step_ms`` advances the clock, latches PWM frames, runs a tick."""
+    """One ``Sitl`` stepped lean: ``step_ms`` advances the clock, latches PWM frames into the
+    plant (the closed-form kinematic servo, ``ideal`` preset), steps the CAN bus and runs the
+    real firmware tick, calling ``on_frame(outputs)`` at each PWM latch."""
 
     def __init__(self, *, seed: int = 0, node_id: int = 1, arm: str = "paper4dof",
-                 with_ik: bool = True) -> None:
-        arm_mod = importlib.import_module(f"firmware_sim.generated.arm_{arm}")
-        self.arm = arm_mod
-        self.clock = SimClock()
-        self.uart = SimUart(seed=seed, rx_capacity=1024, tx_capacity=1 << 16)
-        self.bus = SimCanBus(seed=seed)
-        self.can = self.bus.add_controller(node_id)
-        self.pwm = SimPwm()
-        self.flash = SimFlash()
-        self.gpio = SimGpio(node_id=node_id)
-        self.watchdog = SimWatchdog(self.clock)
-        # ideal servos start at home, in pulse units
-        self.servo_us = [self._home_pulse(j) for j in range(4)]
-        self.adc = SimAdc(self._sample)
-        hal = Hal(clock=self.clock, uart=self.uart, can=self.can, pwm=self.pwm, adc=self.adc,
-                  gpio=self.gpio, watchdog=self.watchdog, flash=self.flash, crypto=SimCrypto(),
-                  cpu=SimCpu())
-        self.hal = hal
-        ik = None
-        if with_ik:
-            from firmware_sim.firmware.ik.solver import IkSolver
+                 servo: str = "ideal") -> None:
+        from firmware_sim.sitl import Sitl
 
-            tables = importlib.import_module(f"firmware_sim.generated.ik_tables_{arm}")
-            ik = IkSolver(tables, arm_mod)
-        else:
-            from firmware_sim.firmware.app.firmware import NullIkSolver
-
-            ik = NullIkSolver()
-        self.fw = Firmware(hal, arm_mod, ik)
+        self.sitl = Sitl(arm=arm, plant="kinematic", servo=servo, seed=seed, node_id=node_id)
+        s = self.sitl
+        self.clock = s.clock
+        self.uart = s.uart
+        self.bus = s.can_bus
+        self.can = s.can
+        self.pwm = s.pwm
+        self.gpio = s.gpio
+        self.flash = s.flash
         self.escaped = 0  # exceptions that escaped Firmware.tick (must stay 0)
         self.on_frame = None  # callback(outputs) at each PWM latch
-        self.fw.tick()  # boot
+        self.step_ms(1)  # boot
 
-    def _home_pulse(self, j: int) -> int:
-        a = self.arm
-        lo, hi = a.LOWER_MDEG[j], a.UPPER_MDEG[j]
-        pl, pu = a.PULSE_AT_LOWER_US[j], a.PULSE_AT_UPPER_US[j]
-        return pl + (a.HOME_MDEG[j] - lo) * (pu - pl) // (hi - lo)
-
-    def _sample(self, channel: int) -> int:
-        us = self.servo_us[channel]
-        return ((us - ADC_US_AT_ZERO) * ADC_FULL_SCALE + ADC_US_SPAN // 2) // ADC_US_SPAN
+    @property
+    def fw(self):
+        return self.sitl.firmware
 
     def step_ms(self, n: int = 1) -> None:
+        s = self.sitl
         clock = self.clock
-        pwm = self.pwm
-        fw = self.fw
+        bus = self.bus
         for _ in range(n):
-            clock.now_us += 1000
-            if clock.now_us % FRAME_US == 0:
-                out = pwm.latch()
-                for j in range(4):
-                    if out[j]:
-                        self.servo_us[j] = out[j]
+            t = clock.now_us + 1000
+            clock.now_us = t
+            if t >= s._next_frame_us:
+                s._pwm_frame(t)
                 if self.on_frame is not None:
-                    self.on_frame(out)
-            self.bus.step_ms(clock.now_us // 1000)
+                    self.on_frame(self.pwm.outputs_us)
+            if bus.pending or bus.host_tx:
+                bus.step_ms(t // 1000)
             try:
-                fw.tick()
+                s._mcu_ms(t)
             except Exception:  # noqa: BLE001 - counted: the invariant is that none escape
                 self.escaped += 1
 
