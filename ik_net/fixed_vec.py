@@ -315,6 +315,11 @@ class VecSolver:
         """(N, 3) int targets (um) -> status (N,), joints (N, 4) mdeg, reached (N, 3) um,
         cycles (N,). Inputs must be integers within int64 range. Runs in chunks of
         ``chunk`` targets (numpy is fastest when its temporaries stay in cache)."""
+        return self.solve_detail(targets_um, pitch_mdeg, chunk)[:4]
+
+    def solve_detail(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 8192):
+        """As solve, plus the path each solve took: (status, joints, reached, cycles, steps,
+        solves, projected), for the cost model."""
         raw = np.asarray(targets_um, dtype=I64).reshape(-1, 3)
         pm = None
         if pitch_mdeg is not None:
@@ -325,7 +330,7 @@ class VecSolver:
             self._solve_chunk(raw[i : i + chunk], None if pm is None else pm[i : i + chunk])
             for i in range(0, len(raw), chunk)
         ]
-        return tuple(np.concatenate([p[j] for p in parts]) for j in range(4))
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(7))
 
     def _solve_chunk(self, raw: np.ndarray, pm: np.ndarray | None):
         t, g = self.t, self.g
@@ -399,7 +404,7 @@ class VecSolver:
             t.CYCLES_BASE + t.CYCLES_NETWORK + (steps_out + 1) * t.CYCLES_FK
             + steps_out * t.CYCLES_STEP + solves_out * t.CYCLES_SOLVE + projected * t.CYCLES_PROJECT
         )
-        return status.astype(I64), qo, reached, cycles
+        return status.astype(I64), qo, reached, cycles, steps_out, solves_out, projected
 
     def _project(self, target: np.ndarray):
         """kin.project_to_reach."""
