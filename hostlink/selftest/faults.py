@@ -347,6 +347,7 @@ def power_cut_sweep(seed: int = 0, stride: int = 1, flood: bool = True) -> Fault
 
 SCENARIOS = {
     "serial_line_faults": serial_line_faults,
+    "serial_line_faults_signed": lambda seed=0, n=60: serial_line_faults(seed, n, key=bytes(range(7, 39))),
     "serial_cable_pull": serial_cable_pull,
     "can_faults": can_faults,
     "host_gone": host_gone,
@@ -361,7 +362,7 @@ def run_all(seed: int = 0, quick: bool = False) -> list[FaultResult]:
         try:
             if name == "power_cut_sweep":
                 out.append(fn(seed, stride=7 if quick else 1))
-            elif name == "serial_line_faults":
+            elif name.startswith("serial_line_faults"):
                 out.append(fn(seed, n=20 if quick else 60))
             else:
                 out.append(fn(seed))

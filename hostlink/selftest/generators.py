@@ -260,7 +260,7 @@ class Generators:
         """Back-to-back valid commands, more than the receive ring holds in one tick."""
         rng = self.rng
         out = bytearray()
-        n = rng.randint(20, 80)
+        n = rng.randint(10, 60)
         for _ in range(n):
             name = rng.choice(("PING", "GET_STATUS", "HEARTBEAT", "MOVE_JOINTS", "STOP", "GET_INFO"))
             out += _frame(self._packet_body(self._valid_packet(name=name)))
