@@ -12,7 +12,14 @@ from pathlib import Path
 import pytest
 
 from ik_net.arm import load_arm
-from ik_net.export import default_out_path, make_tables, model_display_path, render_c, render_python, tables_namespace
+from ik_net.export import (
+    default_out_path,
+    make_tables,
+    model_display_path,
+    render_c,
+    render_python,
+    tables_namespace,
+)
 from ik_net.model import load_model, resolve_model_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -36,7 +43,8 @@ def test_checked_in_tables_are_fresh(arm_name, model_path):
 
 
 def test_generated_module_banner_and_hashes():
-    from firmware_sim.generated import arm_paper4dof, ik_tables_paper4dof as t
+    from firmware_sim.generated import arm_paper4dof
+    from firmware_sim.generated import ik_tables_paper4dof as t
 
     text = default_out_path("paper4dof").read_text()
     first = text.splitlines()[0]
@@ -59,7 +67,7 @@ def test_in_memory_namespace_equals_the_file():
 def test_c_carries_the_same_tables():
     ft = make_tables(load_model(None), load_arm("paper4dof"))
     h, src = render_c(ft, load_arm("paper4dof"))
-    assert "ARMIK_MODEL_HASH \"%s\"" % ft.model_hash in h
+    assert f"ARMIK_MODEL_HASH \"{ft.model_hash}\"" in h
     flat = re.sub(r"\s+", " ", src)
     for k, layer in enumerate(ft.layers):
         assert f"W_{k}[{len(layer.w)}] = {{ " + ", ".join(map(str, layer.w[:12])) in flat
