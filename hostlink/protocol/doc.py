@@ -173,7 +173,24 @@ def can_segments_section(s: Schema) -> str:
                      for i, seg in enumerate(segment_plan(SIGNATURE_FIELDS)))
     out.append(f"| `SIGNATURE` ({SIGNATURE_MSG_ID}) | [2, 6, 6] | {segs} |")
     out.append("")
+    tel = segment_lengths(s.message("TELEMETRY"))
+    nominal, worst = transfer_bits([2 + n for n in tel])
+    out.append(
+        f"Bus load: a TELEMETRY transfer is {len(tel)} frames, {nominal} bits on the wire "
+        f"({worst} with worst-case bit stuffing), so TELEMETRY at 100 Hz takes "
+        f"{nominal * 100 / 1e4:.1f} % to {worst * 100 / 1e4:.1f} % of a 1 Mbit/s bus "
+        "(standard data frame: 47 bits of overhead including the 3-bit interframe space, "
+        "plus 8 per data byte; stuffing adds up to one bit per 4 of the 34 + 8 * DLC stuffed bits)."
+    )
+    out.append("")
     return "\n".join(out)
+
+
+def transfer_bits(dlcs: list[int]) -> tuple[int, int]:
+    """(nominal, worst-case-stuffed) bits of a run of CAN 2.0A data frames."""
+    nominal = sum(47 + 8 * d for d in dlcs)
+    worst = sum(47 + 8 * d + (34 + 8 * d - 1) // 4 for d in dlcs)
+    return nominal, worst
 
 
 SECTIONS = {
