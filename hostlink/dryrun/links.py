@@ -122,6 +122,10 @@ class SitlProbe:
         sag = getattr(self.plant, "sag_rad", None)
         return None if sag is None else np.asarray(sag(), dtype=float)
 
+    def firmware_pulses_us(self) -> np.ndarray:
+        """The pulses the firmware computed (in dry-run mode the PWM outputs stay off)."""
+        return np.asarray(self.board.firmware.pulses_us, dtype=float)
+
     def commanded_rad(self) -> np.ndarray:
         return np.radians(np.asarray(self.board.firmware.cmd_mdeg, dtype=float) / 1000.0)
 

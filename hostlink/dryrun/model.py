@@ -31,13 +31,16 @@ def paper_error_mm(desired_mm: tuple[float, float, float] | None) -> float | Non
     return None
 
 
+REACHED = ("reached", "clamped", "planned")  # planned: dry-run mode, the pulses were computed
+
+
 @dataclass
 class WaypointResult:
     index: int  # 1-based over measured waypoints
     label: str
     line: int
     kind: str  # move | joints
-    status: str  # reached | clamped | unreachable | fault | timeout | skipped
+    status: str  # reached | clamped | planned (dry run) | unreachable | refused | fault | timeout
     desired_mm: list[float] | None
     reached_plant_mm: list[float] | None = None  # the plant's true tip (None on real hardware)
     reached_feedback_mm: list[float] | None = None  # ADC -> joint angles -> FK
@@ -96,7 +99,7 @@ class DryRunReport:
     @property
     def errors_mm(self) -> list[float]:
         """Settled errors of the waypoints reached (a faulted or refused one is not averaged in)."""
-        return [w.error_mm for w in self.waypoints if w.error_mm is not None and w.status in ("reached", "clamped")]
+        return [w.error_mm for w in self.waypoints if w.error_mm is not None and w.status in REACHED]
 
     @property
     def mean_error_mm(self) -> float | None:
@@ -110,7 +113,7 @@ class DryRunReport:
 
     @property
     def ok(self) -> bool:
-        return not self.stopped and all(w.status in ("reached", "clamped") for w in self.waypoints)
+        return not self.stopped and all(w.status in REACHED for w in self.waypoints)
 
     def as_dict(self, with_series: bool = False) -> dict:
         out = {
@@ -128,7 +131,7 @@ class DryRunReport:
             "stopped": self.stopped,
             "stop_reason": self.stop_reason,
             "waypoints": [w.as_dict() for w in self.waypoints],
-            "reached": sum(w.status in ("reached", "clamped") for w in self.waypoints),
+            "reached": sum(w.status in REACHED for w in self.waypoints),
             "mean_error_mm": self.mean_error_mm,
             "max_error_mm": self.max_error_mm,
             "faults": self.faults,

@@ -73,7 +73,8 @@ def plot_joints(report: DryRunReport, path: Path) -> Path | None:
     pulses = report.series.get("pulses_us")
     if pulses:
         for j in range(len(pulses[0])):
-            ax2.step(t, [r[j] for r in pulses], where="post", linewidth=1, label=f"J{j + 1}")
+            # 0 = no pulse (outputs off while disarmed): a gap, not a dive to 0 us
+            ax2.step(t, [r[j] or float("nan") for r in pulses], where="post", linewidth=1, label=f"J{j + 1}")
     ax2.set_ylabel("servo pulse (us)")
     ax2.set_xlabel("simulated time (s)")
     ax2.legend(fontsize=7, ncol=4)

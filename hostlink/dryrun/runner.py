@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from hostlink.dryrun import budget as budget_mod
-from hostlink.dryrun.model import DryRunReport, WaypointResult, paper_error_mm
+from hostlink.dryrun.model import REACHED, DryRunReport, WaypointResult, paper_error_mm
 from hostlink.errors import ArmLinkError, ArmNack, ArmTimeoutError
 from hostlink.mission import Action, Mission
 
@@ -32,6 +32,7 @@ POLL_S = 0.02  # status poll period (clock time)
 SETTLE_WINDOW_S = 0.1  # settled: the tip stays within SETTLE_TOL_M (5 um) for this long
 SETTLE_TOL_M = 5e-6
 MOTION_MARGIN_S = 5.0
+FEEDBACK_SETTLE_TOL_M = 0.3e-3  # hardware: settled by ADC feedback, which is noisy (~0.1 mm)
 TRIM_MIN_US = 0.75  # a feedback shortfall below this is ADC noise, not dead band  # on top of the firmware's planned duration, before calling it a timeout
 
 
@@ -131,6 +132,7 @@ class MissionRunner:
         self._before_us = np.zeros(arm.dof)
         self._tm_mark = 0
         self._hold_window = (0.0, 0.0)
+        self.dry = False
 
     # -- time ----------------------------------------------------------------------------------
     def advance(self, seconds: float) -> None:
@@ -163,7 +165,7 @@ class MissionRunner:
                     for f in result.faults:
                         if f not in report.faults:
                             report.faults.append(f)
-                    if result.status not in ("reached", "clamped"):
+                    if result.status not in REACHED:
                         report.stopped = True
                         report.stop_reason = f"{result.label} (line {result.line}): {result.status}: {result.message}"
                         break
@@ -181,6 +183,8 @@ class MissionRunner:
         report.firmware = {"fw_version": info.fw_version_text, "arm_name": info.arm_name, "node_id": info.node_id,
                            "layout_ok": info.layout_ok, "table_hash": info.table_hash}
         st = self.client.status()
+        self.dry = bool(st.dry_run)  # firmware dry-run mode: pulses computed, no PWM, nothing moves
+        report.dry_run = report.dry_run or self.dry
         if st.state in ("FAULT", "ESTOP"):
             self.client.reset_fault()
         if st.state in ("IDLE", "FAULT", "ESTOP", "BOOT"):
@@ -248,7 +252,9 @@ class MissionRunner:
             return None
         ik_q = self._commanded(self.rec.last_tm, st)  # the firmware's solution, before any trim
         pulses0 = self._pulses_now()
-        if (action.options.trim or self.options.trim) and result.status in ("reached", "clamped"):
+        if self.dry:
+            result.status = "planned"
+        elif (action.options.trim or self.options.trim) and result.status in ("reached", "clamped"):
             st = self._trim(action, result, pulses0) or st
         self._measure(result, target, st, ik_q, pulses0)
         return result
@@ -268,7 +274,7 @@ class MissionRunner:
             result.message = f"firmware went to {st.state} while moving"
             self._measure(result, None, st)
             return None
-        settle = self._settle(action.options.settle_timeout_s)
+        settle = True if self.dry else self._settle(action.options.settle_timeout_s)
         result.settle_time_s = round(self.clock.now() - t_cmd, 4) if settle else None
         if not settle:
             result.message = f"servos still moving after settle_timeout_s = {action.options.settle_timeout_s:g} s"
@@ -368,11 +374,11 @@ class MissionRunner:
         tm = self.rec.last_tm
         return self.arm.fk(np.asarray(tm.meas_rad)) if tm is not None else np.zeros(3)
 
-    def _settle(self, timeout_s: float) -> bool:
+    def _settle(self, timeout_s: float) -> bool:  # noqa: C901 - one loop
         """Wait until the tip stays put (plant truth, or feedback on a real device)."""
         deadline = self.clock.now() + timeout_s
         anchor, anchor_t = self._tip_now(), self.clock.now()
-        tol = SETTLE_TOL_M if self.probe is not None else 50e-6  # feedback is noisy
+        tol = SETTLE_TOL_M if self.probe is not None else FEEDBACK_SETTLE_TOL_M
         while self.clock.now() < deadline:
             self.advance(POLL_S)
             tip = self._tip_now()
@@ -402,7 +408,8 @@ class MissionRunner:
 
     def _pulses_now(self) -> np.ndarray:
         if self.probe is not None:
-            return np.asarray(self.probe.pulses_us(), dtype=float)
+            get = getattr(self.probe, "firmware_pulses_us", None) if self.dry else None
+            return np.asarray(get() if get is not None else self.probe.pulses_us(), dtype=float)
         tm = self.rec.last_tm
         return np.asarray(tm.pulses_us if tm is not None else [0] * self.arm.dof, dtype=float)
 
@@ -419,7 +426,7 @@ class MissionRunner:
         cmd_q = self._commanded(tm, st) if ik_q is None else ik_q
         result.commanded_deg = [round(math.degrees(v), 4) for v in cmd_q]
         if self.probe is not None:
-            pulses = np.asarray(self.probe.pulses_us())
+            pulses = self._pulses_now()
             plant_q = np.asarray(self.probe.joints_rad(), dtype=float)
             rest_q = np.asarray(self.probe.rest_rad(), dtype=float)
             tip = np.asarray(self.probe.tip_m(), dtype=float)
@@ -436,20 +443,28 @@ class MissionRunner:
         result.pulses_us = [int(p) for p in pulses]
         if target is None:
             return
+        pulse_tip = arm.fk(budget_mod.pulses_to_rad(arm, pulses))
+        if self.dry:
+            # nothing moves: the result is the plan, the tip the pulses would give ideal servos
+            tip = rest_tip = pulse_tip
+            result.error_source = "pulses (dry run: no PWM)"
+        elif self.probe is not None:
+            rest_tip = arm.fk(rest_q)
+        else:
+            rest_tip = fb_tip  # hardware: everything after the pulses shows up as one servo part
         result.error_mm = round(float(np.linalg.norm(tip - target) * 1000), 6)
         result.feedback_error_mm = round(float(np.linalg.norm(fb_tip - target) * 1000), 6)
-        if self.probe is not None:
+        if self.probe is not None or tm is not None:
             p0 = pulses if pulses0 is None else pulses0
             b = budget_mod.decompose(
-                target, arm.fk(cmd_q), arm.fk(budget_mod.pulses_to_rad(arm, p0)),
-                arm.fk(budget_mod.pulses_to_rad(arm, pulses)), arm.fk(rest_q), tip,
+                target, arm.fk(cmd_q), arm.fk(budget_mod.pulses_to_rad(arm, p0)), pulse_tip, rest_tip, tip,
             )
             result.budget = b.as_dict()
             result._budget = b  # type: ignore[attr-defined]  # kept for the summary, not serialised
             result.rounding_error_mm = round(budget_mod.rounding_error_mm(arm, cmd_q, target), 6)
             _, result.snap_error_mm = budget_mod.best_snap_pulses(arm, target, cmd_q)
             result.snap_error_mm = round(result.snap_error_mm, 6)
-        if self.options.deadband_us is not None and result.pulses_us:
+        if self.options.deadband_us is not None and result.pulses_us and not self.dry:
             result.budget = dict(result.budget or {})
             result.budget["model"] = budget_mod.model_check(
                 arm, target, pulses, self._before_us, self.options.deadband_us, tip)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from hostlink.dryrun.budget import PARTS
-from hostlink.dryrun.model import DryRunReport
+from hostlink.dryrun.model import REACHED, DryRunReport
 
 
 def _xyz(v: list[float] | None) -> str:
@@ -48,18 +48,21 @@ def format_table(report: DryRunReport) -> str:
 
 
 def format_totals(report: DryRunReport) -> list[str]:
-    reached = sum(w.status in ("reached", "clamped") for w in report.waypoints)
+    reached = sum(w.status in REACHED for w in report.waypoints)
     out = [
-        f"reached {reached}/{len(report.waypoints)}   mean error {_num(report.mean_error_mm)} mm   "
+        f"{'planned' if report.dry_run else 'reached'} {reached}/{len(report.waypoints)}   mean error {_num(report.mean_error_mm)} mm   "
         f"max error {_num(report.max_error_mm)} mm   faults: {', '.join(report.faults) or 'none'}",
-        f"time: {report.sim_time_s:.2f} s simulated, {report.wall_time_s:.2f} s wall",
+        f"time: {report.sim_time_s:.2f} s {'simulated' if report.plant else 'mission'}, {report.wall_time_s:.2f} s wall",
     ]
     cb = report.cycle_budget
-    if cb:
+    if cb.get("budget_cycles"):
         out.append(
             f"cycle budget: {_num(cb.get('max_pct'), '{:.1f}')}% max, {_num(cb.get('mean_pct'), '{:.1f}')}% mean of "
             f"{cb.get('budget_cycles', '?')} cycles/tick; tick overruns {cb.get('tick_overruns', 0)}"
         )
+    elif cb.get("max_cycles"):
+        out.append(f"cycles per tick (telemetry): max {cb['max_cycles']}, mean {cb['mean_cycles']:.0f}; "
+                   f"tick overruns {cb.get('tick_overruns', 0)}")
     link = report.link
     if link:
         out.append(
