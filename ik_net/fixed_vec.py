@@ -157,7 +157,10 @@ class VecSolver:
         # Q12 input, sin/cos over every mdeg angle the FK can form inside the limits.
         lim = 8 << 12
         self._tanh_off = lim
-        self._tanh_full = tanh_q12_to_q15_vec(np.arange(-lim, lim + 1, dtype=I64), self.tanh, tables.TANH_SEG_SHIFT)
+        # compact dtypes keep the tables in cache (int16 tanh: 128 KiB; int32 sin/cos)
+        self._tanh_full = tanh_q12_to_q15_vec(
+            np.arange(-lim, lim + 1, dtype=I64), self.tanh, tables.TANH_SEG_SHIFT
+        ).astype(np.int16)
         g = self.g
         lo_c = np.cumsum([g.lower_mdeg[k] + g.off_mdeg[k] for k in range(1, 4)])
         hi_c = np.cumsum([g.upper_mdeg[k] + g.off_mdeg[k] for k in range(1, 4)])
@@ -165,8 +168,8 @@ class VecSolver:
         a_max = int(max(g.upper_mdeg[0] + g.off_mdeg[0], hi_c.max(), 0))
         bam = mdeg_to_bam_vec(np.arange(a_min, a_max + 1, dtype=I64))
         self._ang_off = -a_min
-        self._sin_full = sin_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS)
-        self._cos_full = cos_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS)
+        self._sin_full = sin_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
+        self._cos_full = cos_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
 
     # -- network (nn.network_mdeg) -----------------------------------------------------------
     def network_mdeg(self, target_um: np.ndarray) -> np.ndarray:
@@ -181,6 +184,7 @@ class VecSolver:
             # sat32 then the tanh clamp to [-8, 8] in Q12 == one clamp to the tanh domain
             pre = np.minimum(np.maximum((acc + self.rhalf[k]) >> self.rshift[k], -self._tanh_off), self._tanh_off)
             x = self._tanh_full[pre + self._tanh_off]
+        x = x.astype(I64)
         lo = np.asarray(t.OUT_LOWER_MDEG, dtype=I64)
         rng = np.asarray(t.OUT_RANGE_MDEG, dtype=I64)
         return lo + round_shift((x + 32768) * rng, 16)
@@ -189,12 +193,12 @@ class VecSolver:
     def fk_cols(self, q0, q1, q2, q3) -> VecFk:
         g, off = self.g, self._ang_off  # joints are inside the limits: angles are in the table
         yaw = q0 + (g.off_mdeg[0] + off)
-        cy = self._cos_full[yaw]
-        sy = self._sin_full[yaw]
+        cy = self._cos_full[yaw].astype(I64)
+        sy = self._sin_full[yaw].astype(I64)
         c1 = q1 + (g.off_mdeg[1] + off)
         c2 = c1 + q2 + g.off_mdeg[2]
         c3 = c2 + q3 + g.off_mdeg[3]
-        a = g.a_um
+        a = [I64(v) for v in g.a_um]  # int64 scalars: int32 table values promote to int64
         ac = (a[0] * self._cos_full[c1], a[1] * self._cos_full[c2], a[2] * self._cos_full[c3])
         as_ = (a[0] * self._sin_full[c1], a[1] * self._sin_full[c2], a[2] * self._sin_full[c3])
         r_q30 = ac[0] + ac[1] + ac[2] + (g.a1_um << 30)
