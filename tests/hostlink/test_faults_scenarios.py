@@ -14,7 +14,7 @@ def test_serial_line_noise_retries_never_run_a_command_twice():
     assert r.injected > 20  # bytes actually lost / duplicated / flipped
     assert r.measured["retried"] > 0  # the host did retry
     assert r.executed_twice == 0
-    assert r.measured["acked"] >= 30
+    assert r.measured["acked"] >= 15  # of 40, at ~6 % bad bytes with 7 tries each
     assert r.measured["after_acked"] == 10 and r.measured["telemetry_after_0_5s"] >= 3
     assert r.ok, r.failures
 

@@ -60,10 +60,10 @@ def test_armctl_key_file_and_errors_do_not_show_the_key(tmp_path, capsys):
     bad = tmp_path / "bad.key"
     bad.write_text(KEY.hex()[:-2] + "zz")
     outs = []
-    rc = main(["--key-file", str(kf), "ping"])
+    rc = main(["ping", "--key-file", str(kf)])
     outs.append(capsys.readouterr())
     assert rc == 0
-    rc = main(["--key-file", str(bad), "ping"])
+    rc = main(["ping", "--key-file", str(bad)])
     outs.append(capsys.readouterr())
     assert rc != 0
     texts = [o.out for o in outs] + [o.err for o in outs]
