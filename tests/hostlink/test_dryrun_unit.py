@@ -100,7 +100,7 @@ class FakeArm:
 
     def status(self):
         return SimpleNamespace(state=self.state, faults=(), last_fault="NONE", joints_rad=tuple(self.joints_rad()),
-                               clamps=0, nearest_m=self.nearest)
+                               clamps=0, nearest_m=self.nearest, dry_run=False)
 
     def arm(self):
         self.state = "ARMED"
