@@ -43,6 +43,8 @@ def messages_section(s: Schema) -> str:
     for m in s.messages:
         sc = "yes" if m.state_changing else "no"
         out.append(f"### {m.id} `{m.name}`\n")
+        if m.doc:
+            out.append(m.doc + "\n")
         out.append(f"Direction: {m.dir}. State changing (signed once a key is set): {sc}. "
                    f"Payload: {m.payload_size} bytes.")
         lengths = segment_lengths(m)

@@ -74,6 +74,7 @@ class MessageSpec:
     dir: str  # "host" (host -> firmware), "fw" (firmware -> host) or "both"
     payload_size: int
     _struct: struct.Struct = field(repr=False, compare=False)
+    doc: str = field(default="", repr=False, compare=False)
 
     @property
     def field_names(self) -> tuple[str, ...]:
@@ -221,6 +222,7 @@ def _parse(doc: dict) -> Schema:
                 dir=str(raw["dir"]),
                 payload_size=st.size,
                 _struct=st,
+                doc=str(raw.get("doc", "")),
             )
         )
     msgs = tuple(sorted(messages, key=lambda m: m.id))
