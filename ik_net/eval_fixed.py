@@ -109,3 +109,26 @@ def fixed_eval(
         "cost": cost_block(arm, targets, model_path),
         "firmware_paper_points": paper_points_firmware(arm, model_path),
     }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m ik_net.eval_fixed [ARM] [N]``: the fixed-point blocks as JSON."""
+    import json
+    import sys
+
+    from ik_net.arm import load_arm
+
+    args = sys.argv[1:] if argv is None else argv
+    arm = load_arm(args[0] if args else "paper4dof")
+    model_path = None
+    if arm.name != "paper4dof":
+        from ik_net.model import resolve_model_path
+
+        model_path = resolve_model_path(None).parent / f"{arm.name}.json"
+    n = int(args[1]) if len(args) > 1 else DEFAULT_EVAL_N
+    print(json.dumps(fixed_eval(arm, model_path, n=n), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
