@@ -177,3 +177,13 @@ def test_bad_mission_fails_before_anything_moves(tmp_path, capsys) -> None:
     assert main(["dryrun", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "bad.toml:1: step 1: move: expected 3 numbers" in err
+
+
+def test_firmware_dry_run_mode_plans_without_moving(ideal) -> None:
+    r = dryrun(PAPER7, servo="SG90", dry=True)
+    assert r.ok and r.dry_run
+    assert [w.status for w in r.waypoints] == ["planned"] * 7
+    home = r.waypoints[0].reached_plant_mm
+    assert all(w.reached_plant_mm == home for w in r.waypoints)  # no PWM: the arm stays put
+    # the plan is the firmware's pulses: the same as an ideal servo reaches
+    assert [w.error_mm for w in r.waypoints] == pytest.approx([w.error_mm for w in ideal.waypoints], abs=1e-6)
