@@ -1,0 +1,98 @@
+"""Firmware safety under faults that combine with commands: e-stop under a command flood,
+watchdog reset under a hung loop, and calibration changes while outputs are held."""
+
+from __future__ import annotations
+
+import pytest
+
+from firmware_sim.generated import protocol_defs as P
+from hostlink.protocol.framing import encode_serial
+from hostlink.protocol.packet import Packet
+from hostlink.selftest.invariants import FrameChecker, Violations
+from hostlink.selftest.target import FuzzBoard
+
+
+def _cmd(b: FuzzBoard, name: str, seq: int, **fields) -> None:
+    b.serial_write(encode_serial(Packet(name, seq, 1, fields)))
+    b.step_ms(2)
+
+
+def _move(seq: int) -> bytes:
+    return encode_serial(Packet("MOVE_JOINTS", seq, 1, dict(
+        j1_mdeg=80000, j2_mdeg=50000, j3_mdeg=10000, j4_mdeg=80000, duration_ms=0,
+        speed_pct=100, flags=0)))
+
+
+def test_estop_latches_under_a_flood_of_moves():
+    b = FuzzBoard(seed=1)
+    v = Violations()
+    b.on_frame = FrameChecker(b.fw, v).check_frame
+    _cmd(b, "ARM", 1)
+    b.serial_write(_move(2))
+    b.step_ms(100)
+    assert b.fw.state == P.STATE_MOVING
+    b.gpio.estop_pressed = True
+    b.step_ms(1)
+    assert b.fw.state == P.STATE_ESTOP
+    for k in range(200):  # moves, ARM and HOME keep coming: nothing moves
+        b.serial_write(_move(10 + k % 200) + encode_serial(Packet("ARM", 3 + k % 5, 1, {})))
+        b.step_ms(5)
+    assert b.fw.state == P.STATE_ESTOP
+    assert b.pwm.outputs_us == (0, 0, 0, 0)
+    b.gpio.estop_pressed = False
+    b.step_ms(50)
+    assert b.fw.state == P.STATE_ESTOP  # latched until an explicit reset
+    assert sum(v.counts.values()) == 0, v.examples
+
+
+def test_hung_loop_is_reset_by_the_hardware_watchdog():
+    b = FuzzBoard(seed=1)
+    _cmd(b, "ARM", 1)
+    b.sitl.cpu.hang_ms(500)
+    b.step_ms(600)
+    assert b.sitl.watchdog.resets == 1
+    assert b.fw.state == P.STATE_FAULT
+    assert b.fw.fault_flags & P.FAULT_MASK_WATCHDOG_RESET
+    assert b.pwm.outputs_us == (0, 0, 0, 0)
+
+
+@pytest.mark.xfail(strict=True, reason="firmware.py config_set allows calibration (MOTION_PARAMS) "
+                   "changes in FAULT, where the PWM outputs stay enabled holding the last pulses: "
+                   "the pins then carry pulses outside the new calibration")
+def test_calibration_change_in_fault_keeps_pins_inside_calibration():
+    from hostlink.selftest.faults import _client
+
+    with _client("sim:?seed=1", heartbeat_s=0.1) as c:
+        s = c.transport.sitl
+        fw = s.firmware
+        c.arm()
+        c.move_joints([1.2, 0.9, 0.9, 1.2], duration_s=2.0)
+        c.sleep(0.1)
+        s.plant.stall(1)
+        s.run_ms(1500)
+        assert fw.state == P.STATE_FAULT and any(s.pwm.outputs_us)
+        v = Violations()
+        chk = FrameChecker(fw, v)
+        c.config_set("pulse_at_upper_us", 1100, joint=0)
+        s.run_ms(40)
+        chk.prev_state = fw.state
+        chk.check_frame(s.pwm.outputs_us)
+        assert v.counts["pulse_outside_calibration"] == 0, (s.pwm.outputs_us, fw.p_min, fw.p_max)
+
+
+@pytest.mark.xfail(strict=True, reason="dry_run can be switched on in FAULT while the held "
+                   "pulses stay on the pins (outputs enabled with dry_run=1)")
+def test_dry_run_in_fault_has_no_pulses():
+    from hostlink.selftest.faults import _client
+
+    with _client("sim:?seed=1", heartbeat_s=0.1) as c:
+        s = c.transport.sitl
+        c.arm()
+        c.move_joints([1.2, 0.9, 0.9, 1.2], duration_s=2.0)
+        c.sleep(0.1)
+        s.plant.stall(1)
+        s.run_ms(1500)
+        c.config_set("dry_run", 1)
+        s.run_ms(40)
+        assert s.firmware.dry_run == 1
+        assert s.pwm.outputs_us == (0, 0, 0, 0)
