@@ -165,16 +165,14 @@ def test_unreachable_waypoint_stops_cleanly_with_nearest_point() -> None:
     assert "UNREACHABLE" in far.faults
 
 
-def test_report_files_and_pngs(tmp_path) -> None:
+def test_report_files(tmp_path) -> None:
+    """report.json and series.json (the PNGs are checked once, end to end)."""
     from hostlink.dryrun.report import write_report
 
     report = _run(load_mission("paper7"), FakeArm())
-    files = write_report(report, tmp_path)
-    names = {f.name for f in files}
-    assert {"report.json", "series.json", "desired_vs_reached.png", "joints_pulses.png", "tip_error.png",
-            "error_budget.png"} <= names
-    for f in files:
-        if f.suffix == ".png":
-            assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f.stat().st_size > 5000
+    files = write_report(report, tmp_path, plots=False)
+    assert {f.name for f in files} == {"report.json", "series.json"}
     data = json.loads((tmp_path / "report.json").read_text())
     assert len(data["waypoints"]) == 7
+    series = json.loads((tmp_path / "series.json").read_text())
+    assert len(series["t_s"]) == len(series["tip_mm"]) == len(series["pulses_us"]) > 100

@@ -218,5 +218,5 @@ def test_signed_can():
     frames = encode_can(Packet("ARM", 3, 1, {}), signer=sg)
     assert [f[0] for f in frames] == [0x3F, 0x3F, 0x3F, 0x25]
     d = CanDecoder()
-    out = [d.feed(a, data) for a, data in frames]
+    out = [d.feed(a, data, now=0.0) for a, data in frames]
     assert out[-1] == Packet("ARM", 3, 1, {}, True, 2, 55)

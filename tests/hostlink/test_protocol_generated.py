@@ -102,7 +102,7 @@ def test_cantools_decodes_firmware_frames(node):
             values = tuple(fields[n] for n, _ in spec.fields)
             assert link.send(spec.id, 77, codec.pack(spec.id, values))
             host = CanDecoder()
-            pkts = [host.feed(a, d) for a, d in can.tx]
+            pkts = [host.feed(a, d, now=0.0) for a, d in can.tx]  # no wall-clock timeouts
             assert pkts[-1] == Packet(spec.name, 77, node, fields)
             assert all(p is None for p in pkts[:-1])
             got = _cantools_fields(db, can.tx, spec.fields)
