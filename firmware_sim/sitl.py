@@ -128,6 +128,7 @@ class Sitl:
         self.hal = Hal(clock=self.clock, uart=self.uart if self.uart else NullUart(), can=self.can,
                        pwm=self.pwm, adc=self.adc, gpio=self.gpio, watchdog=self.watchdog,
                        flash=self.flash, crypto=self.crypto, cpu=self.cpu)
+        self.frame_hook = None  # callable(outputs_us) at each PWM latch (invariant checkers)
         self.powered = True
         self.power_losses = 0
         self.resets = 0
@@ -191,7 +192,10 @@ class Sitl:
 
     def _pwm_frame(self, t: int) -> None:
         self._next_frame_us += self.pwm.frame_us
-        self.plant.set_pulses(t, self.pwm.latch())
+        outputs = self.pwm.latch()
+        self.plant.set_pulses(t, outputs)
+        if self.frame_hook is not None:
+            self.frame_hook(outputs)
 
     def _mcu_ms(self, t: int) -> None:
         if not self.powered:

@@ -47,7 +47,7 @@ def check_outputs(sim: Sitl, last: list[int]) -> None:
         raise AssertionError(f"pulses while state {fw.state}")
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(commands)
 def test_servo_output_never_leaves_the_calibration(seq):
     sim = Sitl(servo="MG996R", seed=3)
@@ -61,7 +61,8 @@ def test_servo_output_never_leaves_the_calibration(seq):
             sim.run_ms(20)  # one PWM frame
             check_outputs(sim, last)
             last = list(sim.pwm.outputs_us)
-        host.collect()
+            host.collect()  # up to 500 Hz telemetry: read before the 8 KiB TX ring fills
+    assert sim.uart.tx_overflows == 0
     assert sim.firmware.exceptions == 0
     # every request was answered
     assert len(host.replies) == len(seq)
