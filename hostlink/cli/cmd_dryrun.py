@@ -43,7 +43,8 @@ def register(sub: Any) -> None:
     sel = dev.add_mutually_exclusive_group()
     sel.add_argument("--port", metavar="URL", help="serial device or link URL of a real arm (/dev/ttyUSB0, socket://...)")
     sel.add_argument("--can", metavar="IFACE:CHANNEL", help="python-can bus of a real arm (socketcan:can0, slcan:/dev/ttyACM0)")
-    dev.add_argument("--dry", action="store_true", help="firmware dry-run mode: IK, trajectory and pulses, no PWM output")
+    dev.add_argument("--dry", action="store_true",
+                     help="firmware dry-run mode: IK, trajectory and pulses, no PWM output (the simulator honours it too)")
     dev.add_argument("--key-file", metavar="FILE", help="signing key for a device with signing on")
     add_json_option(p)
     p.set_defaults(func=cmd_dryrun)
@@ -97,8 +98,6 @@ def cmd_dryrun(args: argparse.Namespace) -> int:
     if not 1 <= args.node <= 63:
         raise CliError(f"--node must be 1..63, not {args.node}")
     device = _device_url(args)
-    if args.dry and device is None:
-        args.dry = True  # the simulator honours it too: the firmware computes pulses, outputs none
     log = None
     if args.report:
         Path(args.report).mkdir(parents=True, exist_ok=True)
@@ -112,7 +111,7 @@ def cmd_dryrun(args: argparse.Namespace) -> int:
             key_file=args.key_file, progress=progress, trim=args.trim,
         )
     except DryRunError as exc:
-        raise CliError(str(exc), exit_code=1) from exc
+        raise CliError(str(exc), exit_code=exc.exit_code) from exc
     finally:
         progress.close()
     if args.report:

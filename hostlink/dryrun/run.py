@@ -14,6 +14,10 @@ from hostlink.mission import Mission
 class DryRunError(RuntimeError):
     """The dry run could not run (link, unknown preset...): one line for the user."""
 
+    def __init__(self, message: str, exit_code: int = 1) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
 
 def dryrun(
     mission: Mission,
@@ -37,14 +41,16 @@ def dryrun(
     try:
         arm_model = load_arm(arm)
     except ArmConfigError as exc:
-        raise DryRunError(str(exc)) from exc
+        raise DryRunError(str(exc), exit_code=2) from exc
     try:
         if device_url:
             link = open_device_link(device_url, node=node, log=log, dry=dry, key_file=key_file)
         else:
             settings = SimSettings(arm=arm, plant=plant, servo=servo, seed=seed, dry_run=dry, node=node)
             link = open_sim_link(transport, settings, log=log, realtime=realtime)
-    except (ArmLinkError, ValueError, OSError, KeyError) as exc:
+    except ValueError as exc:  # bad option values (unknown preset, plant, URL)
+        raise DryRunError(f"cannot start: {exc}", exit_code=2) from exc
+    except (ArmLinkError, OSError, KeyError) as exc:
         raise DryRunError(f"cannot open the link: {exc}") from exc
     sim = device_url is None
     report = DryRunReport(
