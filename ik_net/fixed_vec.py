@@ -150,6 +150,11 @@ class VecSolver:
         ]
         self.rshift = [np.asarray(tables.ACC_RSHIFT[k], dtype=I64) for k in range(len(sizes) - 1)]
         self.rhalf = [np.where(r > 0, np.left_shift(1, np.maximum(r - 1, 0)), 0) for r in self.rshift]
+        lim = 8 << 12
+        self._bias_half = [
+            (b + h + (lim << r)).astype(np.float64) for b, h, r in zip(self.b, self.rhalf, self.rshift, strict=True)
+        ]
+        self._scale = [np.ldexp(1.0, -r.astype(np.int32)) for r in self.rshift]
         self.lower = np.asarray(self.g.lower_mdeg, dtype=I64)
         self.upper = np.asarray(self.g.upper_mdeg, dtype=I64)
         # Speed: the kernels are pure functions of a bounded integer input, so tabulate them
@@ -161,6 +166,7 @@ class VecSolver:
         self._tanh_full = tanh_q12_to_q15_vec(
             np.arange(-lim, lim + 1, dtype=I64), self.tanh, tables.TANH_SEG_SHIFT
         ).astype(np.int16)
+        self._tanh_full_f = self._tanh_full.astype(np.float64)
         g = self.g
         lo_c = np.cumsum([g.lower_mdeg[k] + g.off_mdeg[k] for k in range(1, 4)])
         hi_c = np.cumsum([g.upper_mdeg[k] + g.off_mdeg[k] for k in range(1, 4)])
@@ -172,18 +178,24 @@ class VecSolver:
         self._cos_full = cos_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
 
     # -- network (nn.network_mdeg) -----------------------------------------------------------
-    def network_mdeg(self, target_um: np.ndarray) -> np.ndarray:
+    def network_mdeg(self, target_um: np.ndarray, block: int = 2048) -> np.ndarray:
+        """nn.network_mdeg over (N, 3) targets, in blocks (the (block, width) temporaries
+        then stay small enough for the allocator's heap and the cache: 2x faster)."""
+        if len(target_um) > block:
+            return np.concatenate([self.network_mdeg(target_um[i : i + block], block) for i in range(0, len(target_um), block)])
         t = self.t
         mid = np.asarray(t.IN_MID_UM, dtype=I64)
         x = np.empty(target_um.shape, dtype=I64)
         for i in range(3):
             x[:, i] = round_shift((target_um[:, i] - mid[i]) * t.IN_MULT[i], t.IN_SHIFT[i])
-        x = np.clip(x, -32768, 32767)
+        x = np.clip(x, -32768, 32767).astype(np.float64)
         for k in range(len(self.w)):
-            acc = (x.astype(np.float64) @ self.w[k]).astype(I64) + self.b[k]
-            # sat32 then the tanh clamp to [-8, 8] in Q12 == one clamp to the tanh domain
-            pre = np.minimum(np.maximum((acc + self.rhalf[k]) >> self.rshift[k], -self._tanh_off), self._tanh_off)
-            x = self._tanh_full[pre + self._tanh_off]
+            # exact in float64: integer products and sums < 2^46, power-of-two scaling, floor
+            # == (acc + 2^(s-1)) >> s; then sat32 and the tanh clamp in one clip
+            # (the table offset is folded into the bias: index = pre + 8.0 in Q12; clipping
+            # before the float -> int truncation equals floor-then-clip for integer bounds)
+            v = (x @ self.w[k] + self._bias_half[k]) * self._scale[k]
+            x = self._tanh_full_f[np.clip(v, 0, 2 * self._tanh_off).astype(np.intp)]
         x = x.astype(I64)
         lo = np.asarray(t.OUT_LOWER_MDEG, dtype=I64)
         rng = np.asarray(t.OUT_RANGE_MDEG, dtype=I64)
@@ -223,14 +235,15 @@ class VecSolver:
 
     # -- refinement (refine.refine_step) -----------------------------------------------------
     def _planar(self, jr, jh, active, e_r, e_h):
-        """refine.planar_step_mdeg; jr, jh, active: lists of column arrays."""
+        """refine.planar_step_mdeg; jr, jh: lists of column arrays; active: list of bool
+        column arrays, or None when every column is active."""
         t, js = self.t, self.g.jac_shift
         a00 = np.full(len(e_r), t.LAMBDA2_J, dtype=I64)
         a01 = np.zeros(len(e_r), dtype=I64)
         a11 = a00.copy()
         for k in range(len(jr)):
-            r_k = jr[k] * active[k]
-            h_k = jh[k] * active[k]
+            r_k = jr[k] if active is None else jr[k] * active[k]
+            h_k = jh[k] if active is None else jh[k] * active[k]
             a00 += r_k * r_k
             a01 += r_k * h_k
             a11 += h_k * h_k
@@ -243,7 +256,7 @@ class VecSolver:
         for k in range(len(jr)):
             s_k = np.minimum(np.maximum(jr[k] * y0 + jh[k] * y1, -S_MAX), S_MAX)
             d = np.minimum(np.maximum((s_k * RAD_TO_MDEG + half) >> shift, -m), m)
-            out.append(d * active[k])
+            out.append(d if active is None else d * active[k])
         return out
 
     def _step(self, q, p: VecFk, tx, ty, tz, c3_target):
@@ -271,14 +284,18 @@ class VecSolver:
             jr[k] = -((s_sum + half) >> shift)
             jh[k] = (c_sum + half) >> shift
         m = len(e_r)
-        active = [np.ones(m, dtype=bool) for _ in range(n)]
-        dq = self._planar(jr, jh, active, e_r, e_h)
+        dq = self._planar(jr, jh, None, e_r, e_h)
         solves = np.ones(m, dtype=I64)
-        push = [((q[k + 1] <= lo[k + 1]) & (dq[k] < 0)) | ((q[k + 1] >= hi[k + 1]) & (dq[k] > 0)) for k in range(n)]
-        pushed = np.logical_or.reduce(push)
-        todo = np.flatnonzero(pushed)
+        # pushed outward at a limit: only rows with a joint on a limit can be
+        on_lim = np.flatnonzero(np.logical_or.reduce([(q[k + 1] <= lo[k + 1]) | (q[k + 1] >= hi[k + 1]) for k in range(n)]))
+        push_s = [
+            ((q[k + 1][on_lim] <= lo[k + 1]) & (dq[k][on_lim] < 0)) | ((q[k + 1][on_lim] >= hi[k + 1]) & (dq[k][on_lim] > 0))
+            for k in range(n)
+        ]
+        pushed_s = np.logical_or.reduce(push_s)
+        todo = on_lim[pushed_s]
         if len(todo):  # rare: a joint on a limit pushed outward; freeze it and re-solve those
-            act = [active[k][todo] & ~push[k][todo] for k in range(n)]
+            act = [~push_s[k][pushed_s] for k in range(n)]
             d_sub = [dq[k][todo] for k in range(n)]
             q_sub = [q[k + 1][todo] for k in range(n)]
             jr_s, jh_s = [c[todo] for c in jr], [c[todo] for c in jh]
