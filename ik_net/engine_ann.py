@@ -7,10 +7,11 @@ Position only: the network maps (x, y, z) to 4 joints and chooses the tool pitch
 (the posture it was trained to prefer), so a requested pitch cannot be honoured. Asking
 for one is an error (`AnnPitchError`), never a silently ignored argument.
 
-``reachable`` uses a looser tolerance than the exact engines (`ANN_REACH_TOL_M`, 2 mm): the
-network is an approximation (shipped model: about 0.1 mm mean, see docs/ANN.md), and
-"reachable" should still say whether the target is in the workspace, not whether a raw
-network hit it to 0.01 mm. ``error_m`` always carries the real distance.
+``reachable`` is the project's one definition (``ik_net.ik_result``: inside the limits and
+within 0.01 mm). The raw network is an approximation (shipped model: about 0.1 to 0.3 mm, see
+docs/ANN.md), so most of its answers are not "reachable" by that bar even for targets well
+inside the workspace; ``error_m`` carries the real distance. The ``fixed`` and ``firmware``
+engines refine the network's answer and do meet it.
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ from ik_net.ik_result import IKResult, as_targets, make_result
 from ik_net.model import IKModel, check_model_arm, load_model, resolve_model_path
 
 ENGINE = "ann"
-ANN_REACH_TOL_M = 2e-3
 
 
 class AnnPitchError(ValueError):
@@ -64,4 +64,4 @@ def solve(
     model = model if model is not None else get_model(model_path)
     check_model_arm(model, arm.name, arm.hash)
     q = model.predict(targets)
-    return make_result(arm, ENGINE, targets, q, None, tol_m=ANN_REACH_TOL_M)
+    return make_result(arm, ENGINE, targets, q, None)

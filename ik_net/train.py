@@ -23,6 +23,7 @@ validation model is kept.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -220,6 +221,7 @@ class Trainer:
         self.obj = Objective(arm, self.net, cfg.loss, cfg.posture_weight)
         self.state = TrainState()
         self.t0 = time.monotonic()
+        self.cpu0 = time.process_time()
 
     # -- shared bookkeeping ------------------------------------------------------------------
     def out_of_time(self) -> bool:
@@ -364,6 +366,10 @@ class Trainer:
             "best_epoch": st.best_epoch,
             "stop_reason": st.stop_reason,
             "train_time_s": round(time.monotonic() - self.t0, 2),
+            # CPU seconds of this process (all threads): the wall time above depends on
+            # whatever else the machine runs; this does much less.
+            "cpu_time_s": round(time.process_time() - self.cpu0, 2),
+            "load_average_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
             "best_val_loss": st.best_val,
             "val_mean_mm": float(err.mean()),
             "val_p99_mm": float(np.quantile(err, 0.99)),
