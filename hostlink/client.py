@@ -237,6 +237,11 @@ class ArmClient:
         """Seconds on the link's clock (simulated for ``sim:``)."""
         return self.transport.now()
 
+    @property
+    def elapsed_s(self) -> float:
+        """Seconds since this client opened, on the link's clock."""
+        return self.transport.now() - self._t0
+
     def sleep(self, seconds: float) -> None:
         """Let time pass on the link's clock (runs the simulated MCU for ``sim:``)."""
         if self.simulated:
@@ -338,7 +343,8 @@ class ArmClient:
                 return packet
 
     # -- requests ------------------------------------------------------------------------------
-    def _next_seq(self) -> int:
+    def next_seq(self) -> int:
+        """Take the next sequence number (for raw_request)."""
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFF
         return seq
@@ -358,7 +364,7 @@ class ArmClient:
         if self._closed:
             raise ArmLinkError("client is closed")
         spec = self.schema.message(name)
-        seq = self._next_seq()
+        seq = self.next_seq()
         packet = Packet(name, seq, self.node, dict(fields or {}))
         signer = self._signer if spec.state_changing else None
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
@@ -541,14 +547,42 @@ class ArmClient:
 
     def set_key(self, new_key: bytes) -> Ack:
         """Provision a 32-byte signing key (signed with the current key, if one is set).
-        From then on this client signs with the new key."""
+        From then on this client signs with the new key; the all-zero key turns signing off."""
         if len(new_key) != 32:
             raise ValueError("a signing key is 32 bytes")
         ack = self._command("SET_KEY", {"key": bytes(new_key)})
+        self.use_key(None if bytes(new_key) == bytes(32) else bytes(new_key))
+        return ack
+
+    def use_key(self, key: bytes | None) -> None:
+        """Sign state-changing messages with ``key`` from now on (None: stop signing)."""
+        if key is None:
+            self._signer = None
+            return
         from hostlink.protocol.signing import Signer
 
-        self._signer = Signer(bytes(new_key), self.link_id)
-        return ack
+        self._signer = Signer(bytes(key), self.link_id)
+
+    @property
+    def signing(self) -> bool:
+        return self._signer is not None
+
+    # -- raw access (tests, fuzzing, fault injection) -----------------------------------------
+    def send_raw(self, wire: Any) -> None:
+        """Write an encoded frame as it is: bytes on a stream link, [(id, data)] on CAN."""
+        if isinstance(wire, bytes | bytearray):
+            self.transport.write_raw(bytes(wire))
+        else:
+            for arbitration_id, data in wire:
+                self.transport.send_frame(arbitration_id, bytes(data))
+
+    def raw_request(
+        self, wire: Any, msg_id: int, seq: int, expect: Sequence[str] = (), timeout_s: float | None = None
+    ) -> Any | None:
+        """Send ``wire`` once and return the answer to (msg_id, seq) — ACK, NACK or a packet
+        named in ``expect`` — or None after ``timeout_s``. No retry, no exception for a NACK."""
+        self.send_raw(wire)
+        return self._wait_for(msg_id, seq, expect, self.timeout_s if timeout_s is None else timeout_s)
 
     # -- waiting and telemetry ----------------------------------------------------------------
     def wait_for_state(

@@ -299,10 +299,10 @@ def cmd_status(args: argparse.Namespace) -> int:
             st = c.status()
             n += 1
             if args.json:
-                print_json({"ok": True, "time_s": round(c.now(), 3), **_status_json(st)})
+                print_json({"ok": True, "time_s": round(c.elapsed_s, 3), **_status_json(st)})
             else:
                 if args.watch:
-                    print(f"--- t = {c.now():.3f} s")
+                    print(f"--- t = {c.elapsed_s:.3f} s")
                 _print_status(st)
             sys.stdout.flush()
             if not args.watch or (args.count and n >= args.count):

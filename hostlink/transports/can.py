@@ -69,6 +69,8 @@ class CanTransport(FrameTransport):
     def _close(self) -> None:
         try:
             self._bus.shutdown()
+        except (self._can.CanError, OSError):
+            pass  # the adapter went away first (a served pty closed): nothing left to close
         finally:
             if self._logger:
                 self._logger.stop()

@@ -13,6 +13,7 @@ Two links to the same simulator code:
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
@@ -78,7 +79,7 @@ class SimSerialTransport(StreamTransport):
 
     def _read_raw(self, timeout_s: float) -> bytes:
         self._collect()
-        end_us = self.sitl.now_us + int(round(timeout_s * 1e6))
+        end_us = _deadline_us(self.sitl.now_us, timeout_s)
         while not self._backlog and self.sitl.now_us < end_us:
             self._clock.step()
         data = bytes(self._backlog)
@@ -136,7 +137,7 @@ class SimCanTransport(FrameTransport):
 
     def _recv_frame(self, timeout_s: float) -> tuple[int, bytes] | None:
         self._collect()
-        end_us = self.sitl.now_us + int(round(timeout_s * 1e6))
+        end_us = _deadline_us(self.sitl.now_us, timeout_s)
         while not self._backlog and self.sitl.now_us < end_us:
             self._clock.step()
         return self._backlog.popleft() if self._backlog else None
@@ -144,6 +145,15 @@ class SimCanTransport(FrameTransport):
     def _close(self) -> None:
         if self._logger is not None:
             self._logger.stop()
+
+
+def _deadline_us(now_us: int, timeout_s: float) -> int:
+    """Any positive timeout waits at least one step: a float remainder such as 1e-7 s must
+    not round to zero, or a caller looping until its deadline would spin without time ever
+    advancing."""
+    if timeout_s <= 0:
+        return now_us
+    return now_us + max(1, math.ceil(timeout_s * 1e6))
 
 
 def parse_sim_options(query: dict[str, str]) -> dict[str, Any]:
