@@ -121,8 +121,8 @@ def solve_ops_2x2() -> Counter:
 
 
 def base_ops() -> Counter:
-    # entry, target saturation, reach-sphere test (3 squares), status flags
-    return Counter(call=2, alu=16, branch=7, load=8, mul=3)
+    # entry, target saturation, reach-sphere test (3 squares), status flags, limit clamps
+    return Counter(call=2, alu=16 + 8, branch=7, load=8, mul=3)  # + clamp of the network's joints
 
 
 def project_ops() -> Counter:

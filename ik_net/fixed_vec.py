@@ -360,7 +360,7 @@ class VecSolver:
         saturated = (target != raw).any(axis=1)
         n = len(target)
         goal, projected = self._project(target)
-        qn = self.network_mdeg(goal)
+        qn = np.minimum(np.maximum(self.network_mdeg(goal), self.lower), self.upper)
         q = [qn[:, j].copy() for j in range(4)]
         tx, ty, tz = (goal[:, j].copy() for j in range(3))
         c3t = None

@@ -86,7 +86,9 @@ class IkSolver:
         target = (sat(int(x_um), -lim, lim), sat(int(y_um), -lim, lim), sat(int(z_um), -lim, lim))
         saturated = target != (x_um, y_um, z_um)
         goal, projected = project_to_reach(g, target)
-        q = network_mdeg(goal, t)
+        # the head keeps the network inside the limits it was trained for; the configured
+        # limits may be narrower
+        q = [sat(v, g.lower_mdeg[j], g.upper_mdeg[j]) for j, v in enumerate(network_mdeg(goal, t))]
         c3_target = None
         max_steps = t.MAX_STEPS
         if pitch_mdeg is not None:
