@@ -24,6 +24,9 @@ FRAMES_PER_MS_1MBIT = 8
 
 class SimCanController(Can):
     TX_MAILBOXES = 3
+    # the driver's software transmit queue, refilled into free mailboxes by the TX-complete
+    # interrupt (ArduPilot's CAN drivers keep one too); a segmented reply fits whole
+    TX_QUEUE = 64
     RX_QUEUE = 32  # hardware FIFO drained by the receive ISR into a software queue
 
     def __init__(self, bus: SimCanBus, node_id: int) -> None:
@@ -34,6 +37,8 @@ class SimCanController(Can):
         self.bus_off = False
         self._recovery_at_ms: int | None = None
         self.mailboxes: list[tuple[int, bytes]] = []
+        self.tx_queue: list[tuple[int, bytes]] = []
+        self.tx_queue_overflows = 0
         self.rx: list[tuple[int, bytes]] = []
         self.rx_overflows = 0
         self.rx_filtered = 0
@@ -53,13 +58,22 @@ class SimCanController(Can):
         return None
 
     def transmit(self, arbitration_id: int, data: bytes) -> bool:
-        if self.bus_off or len(self.mailboxes) >= self.TX_MAILBOXES:
+        if self.bus_off or not 0 <= arbitration_id <= 0x7FF or len(data) > 8:
             return False
-        if not 0 <= arbitration_id <= 0x7FF or len(data) > 8:
+        frame = (arbitration_id, bytes(data))
+        if len(self.mailboxes) < self.TX_MAILBOXES and not self.tx_queue:
+            self.mailboxes.append(frame)
+        elif len(self.tx_queue) < self.TX_QUEUE:
+            self.tx_queue.append(frame)  # FIFO order: segments of one transfer stay in order
+        else:
+            self.tx_queue_overflows += 1
             return False
-        self.mailboxes.append((arbitration_id, bytes(data)))
         self.bus.pending += 1
         return True
+
+    def _refill(self) -> None:
+        while self.tx_queue and len(self.mailboxes) < self.TX_MAILBOXES:
+            self.mailboxes.append(self.tx_queue.pop(0))
 
     def set_filter(self, filter_id: int, mask: int) -> None:
         self._filter_id = filter_id & 0x7FF
@@ -102,14 +116,16 @@ class SimCanController(Can):
         self.tec = 256
         self.bus_off = True
         self.bus_off_events += 1
-        self.bus.pending -= len(self.mailboxes)
+        self.bus.pending -= len(self.mailboxes) + len(self.tx_queue)
         self.mailboxes.clear()
+        self.tx_queue.clear()
         self._recovery_at_ms = None
 
     def reset(self) -> None:
         """MCU reset: the controller comes back error-active and empty."""
-        self.bus.pending -= len(self.mailboxes)
+        self.bus.pending -= len(self.mailboxes) + len(self.tx_queue)
         self.mailboxes.clear()
+        self.tx_queue.clear()
         self.rx.clear()
         self.tec = self.rec = 0
         self.bus_off = False
@@ -124,6 +140,16 @@ class SimCanController(Can):
             self.bus_off = False
             self.tec = self.rec = 0
             self._recovery_at_ms = None
+
+
+def _lowest(mailboxes: list[tuple[int, bytes]]) -> int:
+    """Index of the mailbox that wins arbitration: lowest id; equal ids go in request order
+    (bxCAN's transmit-FIFO priority mode), so segments of one transfer never reorder."""
+    best = 0
+    for i in range(1, len(mailboxes)):
+        if mailboxes[i][0] < mailboxes[best][0]:
+            best = i
+    return best
 
 
 class SimCanBus:
@@ -202,12 +228,13 @@ class SimCanBus:
         while budget > 0:
             best_id = 0x800
             best: SimCanController | None = None
+            best_slot = 0
             for ctrl in self.controllers:
                 if ctrl.mailboxes:
                     # a controller offers its lowest-id mailbox to arbitration
-                    low = min(ctrl.mailboxes)[0]
-                    if low < best_id:
-                        best_id, best = low, ctrl
+                    low = _lowest(ctrl.mailboxes)
+                    if ctrl.mailboxes[low][0] < best_id:
+                        best_id, best, best_slot = ctrl.mailboxes[low][0], ctrl, low
             host_id = self.host_tx[0][0] if self.host_tx else 0x800
             flood_id = self._flood[0] if flood_left else 0x800
             winner = min(best_id, host_id, flood_id)
@@ -223,7 +250,7 @@ class SimCanBus:
                 frame = self.host_tx.pop(0)
                 self._deliver(None, frame[0], frame[1])
                 continue
-            frame = min(best.mailboxes)
+            frame = best.mailboxes[best_slot]
             if self._error_hits():
                 self.error_frames += 1
                 best.tec += 8
@@ -233,7 +260,8 @@ class SimCanBus:
                 if best.tec > 255:
                     best.go_bus_off()
                 continue  # automatic retransmission from the mailbox
-            best.mailboxes.remove(frame)
+            del best.mailboxes[best_slot]
+            best._refill()
             self.pending -= 1
             if best.tec > 0:
                 best.tec -= 1

@@ -47,14 +47,29 @@ def test_can_arbitration_lowest_id_first_and_acceptance_filter():
     assert a.transmit(0x050, b"\x01")
     assert a.transmit(0x021, b"\x02")
     assert a.transmit(0x030, b"\x03")
-    assert not a.transmit(0x010, b"\x04")  # three mailboxes, all full
+    assert a.transmit(0x010, b"\x04")  # mailboxes full: waits in the driver's queue
     bus.step_ms(1)
-    assert [f[0] for f in bus.host_recv()] == [0x021, 0x030]  # two frames per ms, by priority
+    # two frames per ms; the queued 0x010 enters the freed mailbox and wins the next round
+    assert [f[0] for f in bus.host_recv()] == [0x021, 0x010]
     bus.step_ms(2)
-    assert [f[0] for f in bus.host_recv()] == [0x050]
+    assert [f[0] for f in bus.host_recv()] == [0x030, 0x050]
     assert [f[0] for f in b.rx] == [0x021, 0x030]
-    assert b.rx_filtered == 1
+    assert b.rx_filtered == 2
     assert not a.transmit(0x800, b"") and not a.transmit(1, bytes(9))
+
+
+def test_can_same_id_frames_keep_their_order_and_the_queue_is_bounded():
+    bus = SimCanBus()
+    a = bus.add_controller(1)
+    segments = [bytes([k, 9 - k]) for k in range(10)]  # one segmented transfer, one id
+    for seg in segments:
+        assert a.transmit(0x0E7, seg)
+    for ms in range(1, 4):
+        bus.step_ms(ms)
+    assert [d for _, d in bus.host_recv()] == segments
+    for _ in range(a.TX_MAILBOXES + a.TX_QUEUE):
+        assert a.transmit(0x100, b"")
+    assert not a.transmit(0x100, b"") and a.tx_queue_overflows == 1
 
 
 def test_can_error_counters_passive_bus_off_and_recovery():

@@ -34,6 +34,7 @@ NO_FAULT = 0xFF  # STATUS.last_fault when nothing has gone wrong
 WATCHDOG_TIMEOUT_MS = 100  # hardware watchdog
 STALL_FAULT_MS = FRAME_MS  # a tick this late has missed a servo frame: FAULT
 CAN_HEARTBEAT_MS = 100
+MAX_FRAMES_PER_TICK = 8  # bounds the work of one tick
 DEDUPE_WINDOW_MS = 5000  # a retry within this time gets the cached reply
 DEDUPE_ENTRIES = 8  # per link
 FOLLOWING_FRAMES = 5  # frames (100 ms) beyond the threshold before the fault trips
@@ -59,6 +60,7 @@ LINK_CAN = 1
 
 _S = P
 ARMED_STATES = (1 << _S.STATE_ARMED) | (1 << _S.STATE_MOVING) | (1 << _S.STATE_HOLD)
+OUTPUTS_OFF_STATES = (1 << _S.STATE_IDLE) | (1 << _S.STATE_ESTOP) | (1 << _S.STATE_BOOT)
 DISARMED_STATES = (1 << _S.STATE_IDLE) | (1 << _S.STATE_FAULT) | (1 << _S.STATE_ESTOP) | (1 << _S.STATE_BOOT)
 
 
@@ -118,6 +120,8 @@ class Firmware:
         # serial is point to point: telemetry flows from boot; CAN only once the host spoke
         self.link_active = [True, False]
         self.reply_cache: tuple[list, list] = ([], [])
+        self.rx_more = False
+        self.can_more = False
         self.now_ms = hal.clock.millis()
         self.last_tick_ms = self.now_ms
         self.last_host_ms = self.now_ms
@@ -238,12 +242,17 @@ class Firmware:
             self._flag(P.FAULT_BIT_TICK_OVERRUN)
             if late >= STALL_FAULT_MS and self.state != P.STATE_ESTOP:
                 self._enter_fault(P.FAULT_BIT_TICK_OVERRUN)
-        if hal.uart.rx_available():
-            for frame in self.links[LINK_SERIAL].poll(8):
+        if self.rx_more or hal.uart.rx_available():
+            frames = self.links[LINK_SERIAL].poll(MAX_FRAMES_PER_TICK)
+            # a full batch may have left frames in the link's buffer: poll again next tick
+            self.rx_more = len(frames) == MAX_FRAMES_PER_TICK
+            for frame in frames:
                 cycles += CYCLES_FRAME_RX
                 self._handle(frame, LINK_SERIAL)
-        if hal.can.rx_pending():
-            for frame in self.links[LINK_CAN].poll(8, now):
+        if self.can_more or hal.can.rx_pending():
+            frames = self.links[LINK_CAN].poll(MAX_FRAMES_PER_TICK, now)
+            self.can_more = len(frames) == MAX_FRAMES_PER_TICK
+            for frame in frames:
                 cycles += CYCLES_FRAME_RX
                 self._handle(frame, LINK_CAN)
         if hal.gpio.estop_active() and self.state != P.STATE_ESTOP:
@@ -660,8 +669,8 @@ class Firmware:
         entry = C.PARAM_INDEX.get(param)
         if entry is None:
             return P.ERR_UNKNOWN_PARAM
-        if entry[0] in C.MOTION_PARAMS and not (DISARMED_STATES >> self.state) & 1:
-            return P.ERR_WRONG_STATE
+        if entry[0] in C.MOTION_PARAMS and not (OUTPUTS_OFF_STATES >> self.state) & 1:
+            return P.ERR_WRONG_STATE  # calibration only while no pulse is on the pins
         err = C.check_set(self.values, param, value)
         if err:
             return err
