@@ -625,6 +625,9 @@ ENGINES: list[Callable[..., Engine]] = [
 ]
 
 
+QUICK_SKIP = {"ikpy_scalar": "about 0.2 s per solve: full run only (or --engines ikpy_scalar)"}
+
+
 def engine_names() -> list[str]:
     """Names for `armctl bench --engines` (the factories below, without `engine_`)."""
     return [f.__name__.removeprefix("engine_") for f in ENGINES]
@@ -635,11 +638,16 @@ def engine_names() -> list[str]:
 
 def _per_target_count(eng: Engine, targets: np.ndarray, cfg: IkConfig) -> int:
     """How many targets the per-target loop runs per repeat: about budget_s worth, from a pilot."""
-    pilot = eng.prepare(targets[:2])
+    pilot = eng.prepare(targets[:8])
     t0 = time.perf_counter()
-    for x in pilot:
-        eng.call(x)
-    cost = max((time.perf_counter() - t0) / len(pilot), 1e-7)
+    eng.call(pilot[0])  # the first call pays one-time costs (imports, caches): time it alone
+    cost = time.perf_counter() - t0
+    if cost < 0.1 * cfg.budget_s:  # cheap: time the rest for a steadier estimate
+        t0 = time.perf_counter()
+        for x in pilot[1:]:
+            eng.call(x)
+        cost = (time.perf_counter() - t0) / (len(pilot) - 1)
+    cost = max(cost, 1e-7)
     cap = eng.max_per_target or len(targets)
     if eng.batch is not None:
         cap = min(cap, cfg.max_per_target_batchable)
@@ -718,6 +726,9 @@ def run_ik_bench(cfg: IkConfig, res: Results, only: set[str] | None = None) -> N
     for factory in ENGINES:
         name = factory.__name__.removeprefix("engine_")
         if only and name not in only:
+            continue
+        if cfg.quick and name in QUICK_SKIP and not only:
+            res.skip(f"ik.{name}", QUICK_SKIP[name])
             continue
         try:
             eng = factory(arm, cfg)
