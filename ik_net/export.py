@@ -13,6 +13,7 @@ Regenerate the shipped tables (one command)::
 
 from __future__ import annotations
 
+import hashlib
 import sys
 import types
 from dataclasses import fields
@@ -102,6 +103,9 @@ def constants(ft: FixedTables) -> dict[str, object]:
         CYCLES_SOLVE=cyc.solve,
         CYCLES_PROJECT=cyc.project,
     )
+    # the tables' own identity (changes with the model *or* the exporter), for GET_INFO
+    blob = repr(sorted((k, v) for k, v in out.items() if k != "MODEL_FILE")).encode()
+    out["TABLE_HASH"] = hashlib.sha256(blob).hexdigest()[:16]
     return out
 
 
@@ -252,6 +256,7 @@ def render_c(ft: FixedTables, arm: Arm) -> tuple[str, str]:
     subst = {
         "@MODEL_FILE@": ft.model_file or "an in-memory model",
         "@MODEL_HASH@": ft.model_hash,
+        "@TABLE_HASH@": str(c["TABLE_HASH"]),
         "@ARM_HASH@": ft.arm_hash,
         "@ARM_NAME@": ft.arm_name,
         "@REACH_TOL_UM@": str(ft.refine.REACH_TOL_UM),

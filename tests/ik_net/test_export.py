@@ -68,6 +68,7 @@ def test_c_carries_the_same_tables():
     ft = make_tables(load_model(None), load_arm("paper4dof"))
     h, src = render_c(ft, load_arm("paper4dof"))
     assert f"ARMIK_MODEL_HASH \"{ft.model_hash}\"" in h
+    assert f"ARMIK_TABLE_HASH \"{tables_namespace(ft).TABLE_HASH}\"" in h
     flat = re.sub(r"\s+", " ", src)
     for k, layer in enumerate(ft.layers):
         assert f"W_{k}[{len(layer.w)}] = {{ " + ", ".join(map(str, layer.w[:12])) in flat
