@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -40,6 +41,7 @@ def _bench_one(plant: str, servo: str, sim_s: float, seed: int = 0) -> dict:
     total_ms = int(sim_s * 1000)
     has_ik = getattr(sim.ik_solver, "available", True)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     done = 0
     k = 0
     while done < total_ms:
@@ -59,10 +61,14 @@ def _bench_one(plant: str, servo: str, sim_s: float, seed: int = 0) -> dict:
             for pkt in decoder.feed(sim.uart_host_read()):
                 telemetry += pkt.name == "TELEMETRY"
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     fw = sim.firmware
     return {
         "plant": plant, "servo": servo, "sim_s": done / 1000, "wall_s": round(wall, 3),
         "realtime_factor": round(done / 1000 / wall, 1), "us_per_tick": round(wall * 1e6 / done, 2),
+        # CPU time of this process: the figure that holds when other jobs share the cores
+        "cpu_s": round(cpu, 3), "realtime_factor_cpu": round(done / 1000 / cpu, 1),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
         "telemetry_frames": telemetry, "telemetry_hz": TELEMETRY_HZ, "moves": k, "ik": has_ik,
         "faults": fw.fault_flags, "tick_overruns": fw.tick_overruns, "exceptions": fw.exceptions,
         "physics_substep_hz": getattr(sim.plant, "substep_hz", None),
@@ -90,16 +96,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
-    print(f"{'plant':10} {'servo':7} {'sim s':>6} {'wall s':>7} {'x real time':>11} {'us/tick':>8} "
-          f"{'telemetry':>9} {'IK':>3}")
+    print(f"{'plant':10} {'servo':7} {'sim s':>6} {'wall s':>7} {'x real time':>11} {'x (cpu)':>8} "
+          f"{'us/tick':>8} {'telemetry':>9} {'IK':>3} {'load':>5}")
     for key in ("kinematic", "physics"):
         r = res[key]
         if "error" in r:
             print(f"{key:10} error: {r['error']}")
             continue
         print(f"{r['plant']:10} {r['servo']:7} {r['sim_s']:6.1f} {r['wall_s']:7.2f} "
-              f"{r['realtime_factor']:11.1f} {r['us_per_tick']:8.2f} {r['telemetry_frames']:9d} "
-              f"{'yes' if r['ik'] else 'no':>3}")
+              f"{r['realtime_factor']:11.1f} {r['realtime_factor_cpu']:8.1f} {r['us_per_tick']:8.2f} "
+              f"{r['telemetry_frames']:9d} {'yes' if r['ik'] else 'no':>3} {r['load_avg_1min']:5.1f}")
+    print(f"goals: kinematic >= {res['goals']['kinematic_min_x']}x, physics >= "
+          f"{res['goals']['physics_min_x']}x (wall clock on an idle 2-core machine)")
     return 0
 
 
