@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass, field
 
 from firmware_sim.generated import protocol_defs as P
-from hostlink.protocol.can_mapping import CanDecoder, encode_can
+from hostlink.protocol.can_mapping import encode_can
 from hostlink.protocol.framing import SerialDecoder, encode_serial
 from hostlink.protocol.packet import Packet
 from hostlink.selftest.generators import CAN_CLASSES, COMMAND_CLASSES, SERIAL_CLASSES, Generators
@@ -82,7 +82,6 @@ class Worker:
         self.checker = FrameChecker(self.board.fw, self.violations)
         self.board.on_frame = self.checker.check_frame
         self.sdec = SerialDecoder(node=NODE)
-        self.cdec = CanDecoder(node=NODE)
         self.board_inputs = 0
         self._ticks0 = 0
 
@@ -205,13 +204,13 @@ class Worker:
                 if key not in nacked:
                     self.res.counts["not_nacked"] += 1
 
-    def _can_out(self) -> list:
-        out = []
-        for arb, data in self.board.can_read():
-            p = self.cdec.feed(arb, data)
-            if p is not None:
-                out.append(p)
-        return out
+    def _can_pong(self, nonce: int) -> bool:
+        """Whether the firmware's output holds the PONG for ``nonce``. PONG is a single CAN
+        frame (seq | nonce u32 | version u16), matched directly: decoding every telemetry
+        segment with the host decoder would cost more than the firmware under test."""
+        want = nonce.to_bytes(4, "little")
+        arb_pong = (NODE << 5) | P.MSG_PONG
+        return any(arb == arb_pong and data[1:5] == want for arb, data in self.board.can_read())
 
     def _run_can(self, cls: str) -> None:
         b = self.board
@@ -225,7 +224,7 @@ class Worker:
             b.can_send(frames[i:i + 8])
             b.step_ms(1)
         b.step_ms(1)
-        self._can_out()
+        b.can_read()
         after = link.counters["rx_ok"] + link.error_total + link.counters["filtered"]
         if cls in ("can_bad_length", "can_unknown_id", "can_wrong_node") and after == before:
             self.res.counts["uncounted_frames"] += 1
@@ -235,7 +234,7 @@ class Worker:
         b.can_send(encode_can(Packet("PING", self.gen.next_seq(), NODE, {"nonce": self.nonce})))
         for _ in range(SYNC_TICKS):
             b.step_ms(1)
-            if any(p.name == "PONG" and p.fields["nonce"] == self.nonce for p in self._can_out()):
+            if self._can_pong(self.nonce):
                 self.res.counts["resync_pings"] += 1
                 return
         self.res.counts["resync_failures"] += 1
