@@ -56,7 +56,7 @@ class WorkerResult:
 
 COUNT_KEYS = (
     "exceptions", "uncounted_frames", "not_nacked", "resync_failures", "delayed_frames",
-    "resync_pings", "ticks", "pwm_frames", "ring_overflow_inputs", "estop_presses",
+    "resync_pings", "cpu_ms", "ticks", "pwm_frames", "ring_overflow_inputs", "estop_presses",
     *Violations.KEYS,
 )
 
@@ -244,6 +244,7 @@ class Worker:
 def run_worker(seed: int, max_frames: int | None, seconds: float | None, can: bool = True) -> WorkerResult:
     """Run inputs round-robin over the classes until ``max_frames`` frames or ``seconds``."""
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     w = Worker(seed, can=can)
     classes = w.classes
     total = 0
@@ -260,6 +261,7 @@ def run_worker(seed: int, max_frames: int | None, seconds: float | None, can: bo
             break
     res = w.finish()
     res.seconds = time.perf_counter() - t0
+    res.counts["cpu_ms"] = int((time.process_time() - cpu0) * 1000)
     return res
 
 

@@ -74,7 +74,7 @@ def run_selftest(frames: int | None = 1_000_000, seconds: float | None = None, s
         "faults_injected": sum(f.injected for f in faults) + c["estop_presses"]
         + c["ring_overflow_inputs"],
     }
-    info = {k: c[k] for k in ("resync_pings", "delayed_frames", "ticks", "pwm_frames",
+    info = {k: c[k] for k in ("resync_pings", "delayed_frames", "cpu_ms", "ticks", "pwm_frames",
                               "ring_overflow_inputs", "estop_presses")}
     info["forged_or_replayed_sent"] = sec.forged_sent
     examples = camp.examples + [f"{f.name}: {m}" for f in faults for m in f.failures] + sec.failures
@@ -97,6 +97,7 @@ def format_table(rep: Report) -> str:
         mark = "" if not rep.totals[k] else "   <-- must be 0"
         lines.append(f"{k.replace('_', ' '):<30} {rep.totals[k]:>10}{mark}")
     lines.append(f"{'delayed frames (info)':<30} {rep.info['delayed_frames']:>10}")
+    lines.append(f"{'fuzz CPU time, all workers':<30} {rep.info['cpu_ms'] / 1000:>9.1f}s")
     lines.append(f"{'time':<30} {rep.seconds:>9.1f}s")
     if rep.examples:
         lines.append("")
