@@ -112,14 +112,15 @@ def test_same_positions_over_every_serial_transport(transport: str, trim: bool) 
     assert other.sim_time_s == base.sim_time_s
 
 
-@pytest.mark.xfail(strict=True, reason="firmware CanLink: a reply longer than 3 CAN segments (INFO, STATUS, "
-                   "TELEMETRY) loses frames (tx_fail), so no CAN link answers GET_INFO yet")
 @pytest.mark.parametrize("transport", ["can", "slcan"])
 def test_same_positions_over_can_transports(transport: str) -> None:
     base = dryrun(PAPER7, servo="SG90", seed=5)
     other = dryrun(PAPER7, servo="SG90", seed=5, transport=transport)
-    assert other.ok
+    assert other.lockstep and other.ok
+    # The plant ends bit-identical; the ADC feedback is sampled from telemetry, whose CAN
+    # frames arrive at other ticks than serial ones, so its noise draw differs.
     assert [w.reached_plant_mm for w in other.waypoints] == [w.reached_plant_mm for w in base.waypoints]
+    assert [w.error_mm for w in other.waypoints] == [w.error_mm for w in base.waypoints]
 
 
 FAR = """
