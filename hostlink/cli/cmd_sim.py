@@ -5,8 +5,8 @@
     armctl sim --can slcan-pty         first stdout line: "slcan: /dev/pts/N" (python-can slcan)
     armctl sim --can slcan-pty --nodes 1,2,3
 
-Then ``armctl --port /dev/pts/N ping``, ``python -m serial.tools.miniterm /dev/pts/N``,
-``armctl --can slcan:/dev/pts/N ping``... Runs until Ctrl-C / SIGTERM (or --duration S) and
+Then ``armctl ping --port /dev/pts/N``, ``python -m serial.tools.miniterm /dev/pts/N``,
+``armctl ping --can slcan:/dev/pts/N``... Runs until Ctrl-C / SIGTERM (or --duration S) and
 exits 0.
 """
 
