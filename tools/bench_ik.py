@@ -762,7 +762,7 @@ def ik_table(res: Results, engines: dict[str, Engine]) -> tuple[str, list[str], 
                 batch,
                 fmt_num(res.get(f"{k}.mean_mm")),
                 fmt_num(res.get(f"{k}.max_mm")),
-                fmt_num(res.get(f"{k}.success_pct")),
+                fmt_pct(res.get(f"{k}.success_pct")),
                 str(res.get(f"{k}.n_targets")),
             ]
         )
@@ -870,6 +870,13 @@ def _tick_overhead_cycles() -> int | None:
         if isinstance(v, int | float):
             return int(v)
     return None
+
+
+def fmt_pct(v: float | None) -> str:
+    """Percentages never round up to 100: 99.99 stays 99.99."""
+    if v is None:
+        return "-"
+    return "100" if v == 100.0 else f"{math.floor(v * 100) / 100:.2f}"
 
 
 def ratio_stats(res: Results, num_key: str, den_key: str) -> float | None:

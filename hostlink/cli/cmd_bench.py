@@ -219,18 +219,28 @@ def _import_external(module: str):
 
 
 def run_link(res, ctx: dict) -> None:
-    _run_external(res, "link", "tools.bench_link", "run_link_bench", ctx["quick"])
+    """tools/bench_link.py's run_link_bench (its keys already carry units), once in --quick,
+    up to 3 times otherwise: every figure then a median with its spread over the runs."""
+    from tools.bench_common import Stat, fmt_stat
 
-
-def _run_external(res, prefix: str, module: str, func: str, quick: bool) -> None:
-    """Call another helper's bench (dict of figures) and file its numbers under `prefix.`."""
-    out = getattr(_import_external(module), func)(quick)
-    for key, value in flatten(out, prefix).items():
-        if isinstance(value, int | float | bool | str) or value is None:
-            if value is None:
-                res.skip(key, "not measured (None)")
-            else:
-                res.put(key, value)
+    mod = _import_external("tools.bench_link")
+    runs = [flatten(mod.run_link_bench(ctx["quick"]), "link") for _ in range(1 if ctx["quick"] else min(ctx["repeats"], 3))]
+    for key, first in runs[0].items():
+        values = [r.get(key) for r in runs]
+        if isinstance(first, bool) or not isinstance(first, int | float):
+            if first is None:
+                res.skip(key, "not measured")
+            elif isinstance(first, str | bool):
+                res.put(key, first)
+            continue
+        nums = [float(v) for v in values if isinstance(v, int | float)]
+        res.put(key, Stat.of(nums) if len(set(nums)) > 1 else first)
+    transports = sorted({k.split(".")[1] for k in res.figures if k.startswith("link.") and k.endswith(".ping_p50_ms")})
+    rows = [[t, fmt_stat(res, f"link.{t}.ping_p50_ms"), fmt_stat(res, f"link.{t}.ping_p99_ms"),
+             fmt_stat(res, f"link.{t}.commands_per_s"), str(res.get(f"link.{t}.pings_n"))] for t in transports]
+    if rows:
+        res.tables.append((f"Link: round trips to the simulated firmware ({len(runs)} run(s))",
+                           ["transport", "ping p50 ms", "ping p99 ms", "commands/s", "pings"], rows))
 
 
 def flatten(obj: Any, prefix: str) -> dict[str, Any]:

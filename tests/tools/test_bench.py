@@ -155,3 +155,10 @@ def test_results_reject_bad_keys() -> None:
     assert res.spread["ik.x.per_target_us"] == [1.0, 3.0]
     with pytest.raises(ValueError):
         res.put("No Dots", 1.0)
+
+
+def test_flatten_names_other_benches_figures() -> None:
+    from hostlink.cli.cmd_bench import flatten
+
+    out = flatten({"pty": {"ping_p50_ms": 1.0, "Commands/s": 700}, "can load": {"bus_load_pct": 15.3}}, "link")
+    assert out == {"link.pty.ping_p50_ms": 1.0, "link.pty.commands_s": 700, "link.can_load.bus_load_pct": 15.3}
