@@ -186,6 +186,9 @@ class ArmClient:
             from hostlink.protocol.signing import Signer
 
             self._signer = Signer(key, link_id)
+        # a transport passed in belongs to the caller (several clients may share one bus):
+        # closing this client then leaves it open
+        self._owns_transport = transport is None
         self.transport = transport if transport is not None else open_transport(url, log=log, **transport_options)
         self.url = getattr(self.transport, "url", url)
         self.simulated = bool(getattr(self.transport, "simulated", False))
@@ -226,7 +229,10 @@ class ArmClient:
         self._stop.set()
         for t in self._threads:
             t.join(timeout=2.0)
-        self.transport.close()
+        if self.simulated and self.heartbeat_s:
+            self.transport.remove_tick_hook(self._sim_tick)
+        if self._owns_transport:
+            self.transport.close()
 
     @property
     def stats(self) -> dict[str, int]:

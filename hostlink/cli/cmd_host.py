@@ -60,7 +60,8 @@ def _link_parent() -> argparse.ArgumentParser:
     )
     sel.add_argument("--can", metavar="IFACE:CHANNEL", help="python-can bus: virtual:bus0, socketcan:can0, slcan:/dev/ttyACM0")
     g.add_argument("--node", type=int, default=1, help="firmware node id (default 1)")
-    g.add_argument("--key-file", metavar="FILE", help="32-byte signing key (raw or 64 hex digits); signs state-changing commands")
+    g.add_argument("--key-file", metavar="FILE", help="32-byte signing key (raw or 64 hex digits); signs state-changing commands "
+                   "(default: $ARMCTL_KEY_FILE if set)")
     g.add_argument("--timeout", type=float, default=0.5, metavar="S", help="answer timeout per attempt (default 0.5 s)")
     g.add_argument("--retries", type=int, default=2, help="resends after a timeout, same sequence number (default 2)")
     g.add_argument("--log", metavar="FILE", help="record traffic: serial capture text, or .asc/.blf for CAN")
@@ -86,7 +87,7 @@ def link_url(args: argparse.Namespace) -> str:
 @contextmanager
 def open_client(args: argparse.Namespace) -> Iterator[Any]:
     """An ArmClient for the selected link; link, NACK and timeout errors become CLI errors."""
-    from hostlink.client import ArmClient
+    from hostlink.client import ArmClient, env_key_file
     from hostlink.errors import ArmLinkError
 
     if not 1 <= args.node <= 63:
@@ -100,7 +101,7 @@ def open_client(args: argparse.Namespace) -> Iterator[Any]:
             node=args.node,
             timeout_s=args.timeout,
             retries=args.retries,
-            key_file=args.key_file,
+            key_file=args.key_file or env_key_file(),
             log=args.log,
         )
     except (ArmLinkError, ValueError, OSError) as exc:

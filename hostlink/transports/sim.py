@@ -65,6 +65,10 @@ class SimSerialTransport(StreamTransport):
         """Call ``hook(now_s)`` after every simulated step (the client's heartbeat uses it)."""
         self._clock.hooks.append(hook)
 
+    def remove_tick_hook(self, hook: Callable[[float], None]) -> None:
+        if hook in self._clock.hooks:
+            self._clock.hooks.remove(hook)
+
     def now(self) -> float:
         return self._clock.now()
 
@@ -107,6 +111,10 @@ class SimCanTransport(FrameTransport):
 
     def add_tick_hook(self, hook: Callable[[float], None]) -> None:
         self._clock.hooks.append(hook)
+
+    def remove_tick_hook(self, hook: Callable[[float], None]) -> None:
+        if hook in self._clock.hooks:
+            self._clock.hooks.remove(hook)
 
     def now(self) -> float:
         return self._clock.now()

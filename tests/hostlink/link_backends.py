@@ -14,7 +14,12 @@ from dataclasses import dataclass
 
 from hostlink.simserve import make_sim
 
-BACKENDS = ("sim", "serial-thread-pty", "serial-process-pty", "tcp", "can-virtual", "can-slcan-process")
+BACKENDS: tuple[str, ...] = ("sim", "serial-thread-pty", "serial-process-pty", "tcp", "can-virtual", "can-slcan-process")
+# point the contract at a real device too (it MOVES the arm):
+#   ARMCTL_CONTRACT_URL=serial:/dev/ttyACM0 pytest tests/hostlink/test_contract.py -k external
+EXTERNAL_URL = os.environ.get("ARMCTL_CONTRACT_URL", "")
+if EXTERNAL_URL:
+    BACKENDS += ("external",)
 
 
 @dataclass
@@ -89,5 +94,7 @@ def backend(name: str, nodes: tuple[int, ...] = (1,)) -> Iterator[Backend]:
             yield Backend(name, f"can:slcan:{line[7:]}", True, False)
         finally:
             stop_process(proc)
+    elif name == "external":
+        yield Backend(name, EXTERNAL_URL, EXTERNAL_URL.startswith("can:"), EXTERNAL_URL.startswith("sim:"))
     else:
         raise ValueError(name)
