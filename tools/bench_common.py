@@ -158,10 +158,12 @@ def machine_info() -> dict[str, str]:
     }
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=5).stdout
+        wanted = {"Model name": "cpu", "L2 cache": "l2", "L3 cache": "l3", "BogoMIPS": "bogomips",
+                  "Hypervisor vendor": "hypervisor"}
         for line in out.splitlines():
             k, _, v = line.partition(":")
-            if k.strip() == "Model name":
-                info["cpu"] = v.strip()
+            if k.strip() in wanted:
+                info[wanted[k.strip()]] = v.strip()
     except (OSError, subprocess.SubprocessError):
         pass
     for mod in ("torch", "scipy", "ikpy", "roboticstoolbox"):
