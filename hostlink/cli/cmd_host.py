@@ -293,7 +293,16 @@ def cmd_joints(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bounded_in_sim(args: argparse.Namespace, bounded: bool, what: str) -> None:
+    # the in-process simulator runs as fast as it can: an unbounded watch would never end
+    if link_url(args).startswith("sim:") and not bounded:
+        raise CliError(f"with the in-process simulator, {what} needs a bound (simulated time runs "
+                       "faster than real time); or watch a served one: armctl sim --serial pty")
+
+
 def cmd_status(args: argparse.Namespace) -> int:
+    if args.watch:
+        _bounded_in_sim(args, bool(args.count), "status --watch --count N")
     with open_client(args) as c:
         n = 0
         while True:
@@ -318,6 +327,7 @@ MONITOR_COLUMNS = ("t_s", "state", "cmd_deg", "meas_deg", "pulse_us", "tip_mm", 
 def cmd_monitor(args: argparse.Namespace) -> int:
     if args.count is not None and args.count < 1:
         raise CliError("--count must be >= 1")
+    _bounded_in_sim(args, args.count is not None or args.duration is not None, "monitor --count N or --duration S")
     with open_client(args) as c:
         if args.rate is not None:
             c.set_telemetry_rate(args.rate)

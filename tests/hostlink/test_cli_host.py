@@ -103,6 +103,13 @@ def test_monitor_count(capsys) -> None:
     assert rc == 0 and len(out.splitlines()) == 3 and "IDLE" in out.splitlines()[1]
 
 
+def test_unbounded_watch_on_the_in_process_simulator_is_refused(capsys) -> None:
+    rc, _, err = run(capsys, "monitor")
+    assert rc == 2 and "needs a bound" in err
+    rc, _, err = run(capsys, "status", "--watch")
+    assert rc == 2 and "needs a bound" in err
+
+
 def test_status_watch_count(capsys) -> None:
     rc, out, _ = run(capsys, "status", "--watch", "--count", "3", "--interval", "0.25")
     assert rc == 0 and out.count("state      IDLE") == 3
