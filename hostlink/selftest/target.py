@@ -29,6 +29,9 @@ class FuzzBoard:
         self.flash = s.flash
         self.escaped = 0  # exceptions that escaped Firmware.tick (must stay 0)
         self.on_frame = None  # callback(outputs) at each PWM latch
+        # the host drains the UART at every PWM frame, as a host's reader thread would, so
+        # the simulated transmit ring never overflows while the campaign is not looking
+        self._host_rx = bytearray()
         self.step_ms(1)  # boot
 
     @property
@@ -44,6 +47,7 @@ class FuzzBoard:
             clock.now_us = t
             if t >= s._next_frame_us:
                 s._pwm_frame(t)
+                self._host_rx += self.uart.host_read()
                 if self.on_frame is not None:
                     self.on_frame(self.pwm.outputs_us)
             if bus.pending or bus.host_tx:
@@ -58,7 +62,9 @@ class FuzzBoard:
         self.uart.host_write(data)
 
     def serial_read(self) -> bytes:
-        return self.uart.host_read()
+        data = bytes(self._host_rx) + self.uart.host_read()
+        self._host_rx.clear()
+        return data
 
     def can_send(self, frames) -> None:
         """Put frames on the wire to the firmware's controller (acceptance filter applies)."""

@@ -96,3 +96,20 @@ def test_dry_run_in_fault_has_no_pulses():
         s.run_ms(40)
         assert s.firmware.dry_run == 1
         assert s.pwm.outputs_us == (0, 0, 0, 0)
+
+
+@pytest.mark.xfail(strict=True, reason="firmware.py _on_arm/_track_measured clamp the measured "
+                   "position into the joint limits and put that pulse straight on the pins: a "
+                   "servo standing outside its limits (pushed by hand, or after a calibration "
+                   "change) jumps there at once, far above the slew limit")
+def test_arm_with_a_joint_outside_its_limits_does_not_jump():
+    from hostlink.selftest.invariants import slew_limit_us
+
+    b = FuzzBoard(seed=1)
+    b.sitl.plant.servos[0].pos_us = 2300.0  # joint 0 pushed beyond its upper limit (2000 us)
+    b.step_ms(40)
+    _cmd(b, "ARM", 1)
+    b.step_ms(40)
+    assert b.fw.state == P.STATE_ARMED
+    first = b.pwm.outputs_us[0]
+    assert abs(first - 2300) <= slew_limit_us(b.fw.values, 0), first
