@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 
 from firmware_sim.generated import protocol_defs as P
+from hostlink.errors import ArmNack
 from hostlink.protocol.framing import encode_serial
 from hostlink.protocol.packet import Packet
 from hostlink.selftest.invariants import FrameChecker, Violations
@@ -56,9 +57,6 @@ def test_hung_loop_is_reset_by_the_hardware_watchdog():
     assert b.pwm.outputs_us == (0, 0, 0, 0)
 
 
-@pytest.mark.xfail(strict=True, reason="firmware.py config_set allows calibration (MOTION_PARAMS) "
-                   "changes in FAULT, where the PWM outputs stay enabled holding the last pulses: "
-                   "the pins then carry pulses outside the new calibration")
 def test_calibration_change_in_fault_keeps_pins_inside_calibration():
     from hostlink.selftest.faults import _client
 
@@ -73,15 +71,16 @@ def test_calibration_change_in_fault_keeps_pins_inside_calibration():
         assert fw.state == P.STATE_FAULT and any(s.pwm.outputs_us)
         v = Violations()
         chk = FrameChecker(fw, v)
-        c.config_set("pulse_at_upper_us", 1100, joint=0)
+        try:
+            c.config_set("pulse_at_upper_us", 1100, joint=0)
+        except ArmNack as e:  # refusing the change while outputs are held is a fine answer
+            assert e.error_name == "WRONG_STATE"
         s.run_ms(40)
         chk.prev_state = fw.state
         chk.check_frame(s.pwm.outputs_us)
         assert v.counts["pulse_outside_calibration"] == 0, (s.pwm.outputs_us, fw.p_min, fw.p_max)
 
 
-@pytest.mark.xfail(strict=True, reason="dry_run can be switched on in FAULT while the held "
-                   "pulses stay on the pins (outputs enabled with dry_run=1)")
 def test_dry_run_in_fault_has_no_pulses():
     from hostlink.selftest.faults import _client
 
@@ -92,10 +91,13 @@ def test_dry_run_in_fault_has_no_pulses():
         c.sleep(0.1)
         s.plant.stall(1)
         s.run_ms(1500)
-        c.config_set("dry_run", 1)
+        try:
+            c.config_set("dry_run", 1)
+        except ArmNack as e:  # refused while outputs are held: fine
+            assert e.error_name == "WRONG_STATE"
         s.run_ms(40)
-        assert s.firmware.dry_run == 1
-        assert s.pwm.outputs_us == (0, 0, 0, 0)
+        if s.firmware.dry_run:
+            assert s.pwm.outputs_us == (0, 0, 0, 0)
 
 
 @pytest.mark.xfail(strict=True, reason="firmware.py _on_arm/_track_measured clamp the measured "

@@ -121,9 +121,6 @@ def test_generators_are_deterministic():
     assert [a.serial("mutated").data for _ in range(20)] == [b.serial("mutated").data for _ in range(20)]
 
 
-@pytest.mark.xfail(strict=True, reason="firmware.py _tick polls the serial link only when the "
-                   "UART has bytes: frames the link kept in _pending after max_frames=8 wait "
-                   "until new bytes arrive")
 def test_nine_frames_in_one_burst_are_all_answered():
     b = FuzzBoard(seed=1)
     b.serial_write(b"".join(encode_serial(Packet("PING", i, 1, {"nonce": i})) for i in range(9)))
