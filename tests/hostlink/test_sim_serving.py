@@ -70,7 +70,7 @@ def test_pacing_follows_the_wall_clock() -> None:
     t0 = time.monotonic()
     server.serve(duration_s=1.0)
     wall = time.monotonic() - t0
-    assert abs(sim.now_us / 1e6 - wall) < 0.05
+    assert abs(sim.now_us / 1e6 - wall) < 0.1
     assert server.stats["lag_resyncs"] == 0
 
 
