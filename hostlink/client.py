@@ -447,6 +447,17 @@ class ArmClient:
             layout_ok=int(f["layout_hash"]) == self.schema.layout_hash,
         )
 
+    def check_layout(self) -> Info:
+        """GET_INFO, and ArmProtocolError unless the firmware's wire layout is this host's
+        (PROTOCOL.md: a host should refuse a firmware whose layout hash differs)."""
+        info = self.info()
+        if not info.layout_ok or info.protocol_version != self.schema.protocol_version:
+            raise ArmProtocolError(
+                f"firmware speaks protocol {info.protocol_version} layout {info.layout_hash:#010x}; "
+                f"this host has {self.schema.protocol_version} / {self.schema.layout_hash:#010x}"
+            )
+        return info
+
     def arm(self) -> Ack:
         return self._command("ARM")
 

@@ -115,7 +115,13 @@ def open_client(args: argparse.Namespace) -> Iterator[Any]:
 
 @contextmanager
 def _errors_as_cli(args: argparse.Namespace) -> Iterator[None]:
-    from hostlink.errors import ArmLinkError, ArmNack, ArmStateError, ArmTimeoutError
+    from hostlink.errors import (
+        ArmLinkError,
+        ArmNack,
+        ArmProtocolError,
+        ArmStateError,
+        ArmTimeoutError,
+    )
 
     def fail(kind: str, message: str, exit_code: int, **extra: Any) -> CliError:
         if getattr(args, "json", False):
@@ -132,6 +138,8 @@ def _errors_as_cli(args: argparse.Namespace) -> Iterator[None]:
         raise fail("TIMEOUT", str(exc), EXIT_TIMEOUT) from exc
     except ArmStateError as exc:
         raise fail("STATE", str(exc), EXIT_STATE, status=_status_json(exc.status)) from exc
+    except ArmProtocolError as exc:
+        raise fail("PROTOCOL", str(exc), 1) from exc
     except ArmLinkError as exc:
         raise fail("LINK", str(exc), 1) from exc
     except ValueError as exc:
@@ -194,6 +202,8 @@ def _report_ack(args: argparse.Namespace, ack: Any, extra: dict[str, Any] | None
 
 # -- handlers --------------------------------------------------------------------------------
 def cmd_ping(args: argparse.Namespace) -> int:
+    if args.count < 1:
+        raise CliError("--count must be >= 1")
     with open_client(args) as c:
         rtts = [c.ping() for _ in range(args.count)]
     ms = [p.rtt_s * 1000.0 for p in rtts]
@@ -502,6 +512,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     results = []
     t_start = time.monotonic()
     with open_client(args) as c:
+        c.check_layout()  # a whole mission: refuse a firmware with another wire layout first
         st = c.status()
         if st.state in ("FAULT", "ESTOP"):
             raise CliError(f"the arm is in {st.state}: `armctl reset` first", exit_code=EXIT_STATE)

@@ -50,6 +50,7 @@ class SimServer(ABC):
                                       "dropped_tx": 0, "lag_resyncs": 0}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.error: BaseException | None = None
 
     # -- running -----------------------------------------------------------------------------
     def serve(self, duration_s: float | None = None) -> None:
@@ -79,16 +80,25 @@ class SimServer(ABC):
             self._close()
 
     def start(self) -> SimServer:
-        """Serve in a daemon thread (tests, dry runs)."""
-        self._thread = threading.Thread(target=self.serve, name=type(self).__name__, daemon=True)
+        """Serve in a daemon thread (tests, dry runs). An exception that ends the thread is
+        kept in ``error`` and raised again by ``stop()``."""
+        self._thread = threading.Thread(target=self._serve_in_thread, name=type(self).__name__, daemon=True)
         self._thread.start()
         return self
+
+    def _serve_in_thread(self) -> None:
+        try:
+            self.serve()
+        except BaseException as exc:  # noqa: BLE001 - handed to the owner in stop()
+            self.error = exc
 
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
+        if self.error is not None:
+            raise RuntimeError(f"{type(self).__name__} failed: {self.error}") from self.error
 
     def __enter__(self) -> SimServer:
         return self.start()
