@@ -184,3 +184,15 @@ def test_move_to_reaches_the_papers_first_point_under_its_error() -> None:
         st = c.wait_until_idle()
     err_mm = 1000 * math.dist(st.tip_m, target)
     assert err_mm < 0.64, err_mm
+
+
+def test_check_layout_refuses_another_wire_layout() -> None:
+    import dataclasses
+
+    from hostlink.errors import ArmProtocolError
+
+    with ArmClient("sim:") as c:
+        assert c.check_layout().layout_ok
+        c.schema = dataclasses.replace(c.schema, layout_hash=c.schema.layout_hash ^ 1)
+        with pytest.raises(ArmProtocolError, match="layout"):
+            c.check_layout()

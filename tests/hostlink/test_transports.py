@@ -67,10 +67,11 @@ def test_real_serial_timeout_is_wall_time() -> None:
     assert 0.14 <= waited < 0.4
 
 
-def test_virtual_can_segments_and_reassembles(tmp_path) -> None:
-    log = tmp_path / "traffic.asc"
-    a = open_transport("can:virtual:tt_seg", log=log)
-    b = open_transport("can:virtual:tt_seg")
+@pytest.mark.parametrize("suffix", [".asc", ".blf"])
+def test_virtual_can_segments_and_reassembles(tmp_path, suffix) -> None:
+    log = tmp_path / f"traffic{suffix}"
+    a = open_transport(f"can:virtual:tt_seg{suffix}", log=log)
+    b = open_transport(f"can:virtual:tt_seg{suffix}")
     try:
         move = Packet("MOVE_TO", 7, 2, dict(x_um=-1, y_um=2, z_um=3, pitch_mdeg=4, duration_ms=5, speed_pct=6, flags=1))
         a.send(move)
