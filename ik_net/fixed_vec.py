@@ -150,6 +150,10 @@ class VecSolver:
         ]
         self.rshift = [np.asarray(tables.ACC_RSHIFT[k], dtype=I64) for k in range(len(sizes) - 1)]
         self.rhalf = [np.where(r > 0, np.left_shift(1, np.maximum(r - 1, 0)), 0) for r in self.rshift]
+        self._in_mid = np.asarray(tables.IN_MID_UM, dtype=I64)
+        self._in_mult = np.asarray(tables.IN_MULT, dtype=I64)
+        self._in_shift = np.asarray(tables.IN_SHIFT, dtype=I64)
+        self._in_half = np.left_shift(I64(1), self._in_shift - 1)
         lim = 8 << 12
         self._bias_half = [
             (b + h + (lim << r)).astype(np.float64) for b, h, r in zip(self.b, self.rhalf, self.rshift, strict=True)
@@ -184,10 +188,7 @@ class VecSolver:
         if len(target_um) > block:
             return np.concatenate([self.network_mdeg(target_um[i : i + block], block) for i in range(0, len(target_um), block)])
         t = self.t
-        mid = np.asarray(t.IN_MID_UM, dtype=I64)
-        x = np.empty(target_um.shape, dtype=I64)
-        for i in range(3):
-            x[:, i] = round_shift((target_um[:, i] - mid[i]) * t.IN_MULT[i], t.IN_SHIFT[i])
+        x = ((target_um - self._in_mid) * self._in_mult + self._in_half) >> self._in_shift
         x = np.clip(x, -32768, 32767).astype(np.float64)
         for k in range(len(self.w)):
             # exact in float64: integer products and sums < 2^46, power-of-two scaling, floor
@@ -334,51 +335,89 @@ class VecSolver:
     # -- the solve (solver.IkSolver.solve) ---------------------------------------------------
     def solve(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 8192):
         """(N, 3) int targets (um) -> status (N,), joints (N, 4) mdeg, reached (N, 3) um,
-        cycles (N,). Inputs must be integers within int64 range. Runs in chunks of
-        ``chunk`` targets (numpy is fastest when its temporaries stay in cache)."""
+        cycles (N,). Inputs must be integers within int64 range. The refinement runs in
+        chunks of ``chunk`` targets (numpy is fastest when its temporaries stay in cache)."""
         return self.solve_detail(targets_um, pitch_mdeg, chunk)[:4]
 
     def solve_detail(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 8192):
         """As solve, plus the path each solve took: (status, joints, reached, cycles, steps,
-        solves, projected), for the cost model."""
-        raw = np.asarray(targets_um, dtype=I64).reshape(-1, 3)
-        pm = None
-        if pitch_mdeg is not None:
-            pm = np.broadcast_to(np.asarray(pitch_mdeg, dtype=I64), (len(raw),))
-        if len(raw) <= chunk:
-            return self._solve_chunk(raw, pm)
-        parts = [
-            self._solve_chunk(raw[i : i + chunk], None if pm is None else pm[i : i + chunk])
-            for i in range(0, len(raw), chunk)
-        ]
-        return tuple(np.concatenate([p[j] for p in parts]) for j in range(7))
+        solves, projected), for the cost model.
 
-    def _solve_chunk(self, raw: np.ndarray, pm: np.ndarray | None):
+        Every row's arithmetic is independent of the others, so rows are free to move between
+        batches: each chunk runs its first MAX_STEPS steps, and the few rows still unsolved then
+        (the slow path, up to MAX_STEPS_SLOW) continue together in one batch, which saves the
+        per-iteration overhead of many nearly empty chunks.
+        """
         t, g = self.t, self.g
+        raw = np.asarray(targets_um, dtype=I64).reshape(-1, 3)
+        n = len(raw)
         lim = t.TARGET_LIMIT_UM
         target = np.minimum(np.maximum(raw, -lim), lim)
         saturated = (target != raw).any(axis=1)
-        n = len(target)
         goal, projected = self._project(target)
         qn = np.minimum(np.maximum(self.network_mdeg(goal), self.lower), self.upper)
-        q = [qn[:, j].copy() for j in range(4)]
-        tx, ty, tz = (goal[:, j].copy() for j in range(3))
         c3t = None
-        max_steps = t.MAX_STEPS
-        if pm is not None:
+        self._max_steps = t.MAX_STEPS
+        if pitch_mdeg is not None:
+            pm = np.broadcast_to(np.asarray(pitch_mdeg, dtype=I64), (n,))
             c3t = g.sgn * wrap180_vec(np.minimum(np.maximum(pm, -(1 << 30)), 1 << 30))
-            q[3] = self._slaved_wrist(q[1], q[2], c3t)
-            max_steps = t.MAX_STEPS_PITCH
+            qn[:, 3] = self._slaved_wrist(qn[:, 1], qn[:, 2], c3t)
+            self._max_steps = t.MAX_STEPS_PITCH
+        out = {
+            "q": [np.empty(n, dtype=I64) for _ in range(4)],
+            "r": [np.empty(n, dtype=I64) for _ in range(3)],
+            "err2": np.empty(n, dtype=I64),
+            "pitch_ok": np.ones(n, dtype=bool),
+            "steps": np.zeros(n, dtype=I64),
+            "solves": np.zeros(n, dtype=I64),
+        }
+        pause = t.MAX_STEPS
+        pending = []
+        for i in range(0, n, chunk):
+            rows = {
+                "idx": np.arange(i, min(i + chunk, n)),
+                "q": [qn[i : i + chunk, j].copy() for j in range(4)],
+                "goal": [goal[i : i + chunk, j].copy() for j in range(3)],
+                "c3t": None if c3t is None else c3t[i : i + chunk],
+                "solves": np.zeros(min(chunk, n - i), dtype=I64),
+            }
+            left = self._iterate(rows, 0, pause, out)
+            if left is not None:
+                pending.append(left)
+        if pending:
+            rows = {
+                "idx": np.concatenate([r["idx"] for r in pending]),
+                "q": [np.concatenate([r["q"][j] for r in pending]) for j in range(4)],
+                "goal": [np.concatenate([r["goal"][j] for r in pending]) for j in range(3)],
+                "c3t": None if c3t is None else np.concatenate([r["c3t"] for r in pending]),
+                "solves": np.concatenate([r["solves"] for r in pending]),
+            }
+            self._iterate(rows, pause, None, out)
+        qo = np.stack(out["q"], axis=1)
+        reached = np.stack(out["r"], axis=1)
+        err2 = out["err2"]
+        if projected.any():
+            e = target[projected] - reached[projected]
+            err2[projected] = (e * e).sum(axis=1)
         reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
-        out_q = [np.empty(n, dtype=I64) for _ in range(4)]
-        out_r = [np.empty(n, dtype=I64) for _ in range(3)]
-        err2_out = np.empty(n, dtype=I64)
-        pitch_ok_out = np.ones(n, dtype=bool)
-        steps_out = np.zeros(n, dtype=I64)
-        solves_out = np.zeros(n, dtype=I64)
-        solves = np.zeros(n, dtype=I64)
-        idx = np.arange(n)  # original index of each live row
-        steps = 0
+        status = np.where((err2 > reach2) | ~out["pitch_ok"], 1, 0)
+        on_limit = ((qo == self.lower) | (qo == self.upper)).any(axis=1)
+        status |= np.where(saturated | on_limit, 2, 0)
+        steps, solves = out["steps"], out["solves"]
+        cycles = (
+            t.CYCLES_BASE + t.CYCLES_NETWORK + (steps + 1) * t.CYCLES_FK
+            + steps * t.CYCLES_STEP + solves * t.CYCLES_SOLVE + projected * t.CYCLES_PROJECT
+        )
+        return status.astype(I64), qo, reached, cycles, steps, solves, projected
+
+    def _iterate(self, rows: dict, steps: int, pause: int | None, out: dict) -> dict | None:
+        """The solver's loop (solver.IkSolver.solve) for a batch of rows, from ``steps`` on.
+        Finished rows go to ``out``; with ``pause``, the rows still going when that step count
+        is reached (after its stop test) are returned instead of stepped."""
+        t = self.t
+        reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
+        idx, q, c3t, solves = rows["idx"], rows["q"], rows["c3t"], rows["solves"]
+        tx, ty, tz = rows["goal"]
         while True:
             p = self.fk_cols(*q)
             ex, ey, ez = tx - p.x, ty - p.y, tz - p.z
@@ -387,21 +426,21 @@ class VecSolver:
             stop = err2 <= t.STOP_UM2
             if pitch_ok is not None:
                 stop &= pitch_ok
-            if steps >= max_steps:
+            if steps >= self._max_steps:
                 stop |= (steps >= t.MAX_STEPS_SLOW) | (err2 <= reach2)
             if stop.any():
                 done = idx[stop]
                 for j in range(4):
-                    out_q[j][done] = q[j][stop]
-                out_r[0][done], out_r[1][done], out_r[2][done] = p.x[stop], p.y[stop], p.z[stop]
-                err2_out[done] = err2[stop]
+                    out["q"][j][done] = q[j][stop]
+                out["r"][0][done], out["r"][1][done], out["r"][2][done] = p.x[stop], p.y[stop], p.z[stop]
+                out["err2"][done] = err2[stop]
                 if pitch_ok is not None:
-                    pitch_ok_out[done] = pitch_ok[stop]
-                steps_out[done] = steps
-                solves_out[done] = solves[stop]
+                    out["pitch_ok"][done] = pitch_ok[stop]
+                out["steps"][done] = steps
+                out["solves"][done] = solves[stop]
                 go = ~stop
                 if not go.any():
-                    break
+                    return None
                 idx = idx[go]
                 q = [c[go] for c in q]
                 tx, ty, tz, solves = tx[go], ty[go], tz[go], solves[go]
@@ -411,21 +450,10 @@ class VecSolver:
                     p.x[go], p.y[go], p.z[go], p.r[go], p.cy[go], p.sy[go], p.c3[go],
                     tuple(c[go] for c in p.ac), tuple(c[go] for c in p.as_),
                 )
-            solves += self._step(q, p, tx, ty, tz, c3t)
+            if pause is not None and steps >= pause:
+                return {"idx": idx, "q": q, "goal": [tx, ty, tz], "c3t": c3t, "solves": solves}
+            solves = solves + self._step(q, p, tx, ty, tz, c3t)
             steps += 1
-        qo = np.stack(out_q, axis=1)
-        reached = np.stack(out_r, axis=1)
-        if projected.any():
-            e = target[projected] - reached[projected]
-            err2_out[projected] = (e * e).sum(axis=1)
-        status = np.where((err2_out > reach2) | ~pitch_ok_out, 1, 0)
-        on_limit = ((qo == self.lower) | (qo == self.upper)).any(axis=1)
-        status |= np.where(saturated | on_limit, 2, 0)
-        cycles = (
-            t.CYCLES_BASE + t.CYCLES_NETWORK + (steps_out + 1) * t.CYCLES_FK
-            + steps_out * t.CYCLES_STEP + solves_out * t.CYCLES_SOLVE + projected * t.CYCLES_PROJECT
-        )
-        return status.astype(I64), qo, reached, cycles, steps_out, solves_out, projected
 
     def _project(self, target: np.ndarray):
         """kin.project_to_reach."""
