@@ -61,24 +61,7 @@ def _client(url: str = "sim:", **kw):
 
     kw.setdefault("timeout_s", 0.05)
     kw.setdefault("retries", 6)
-    client = ArmClient(url, **kw)
-    _step_at_least_1ms(client.transport)
-    return client
-
-
-def _step_at_least_1ms(transport) -> None:
-    """Work around a hang in the sim transports (reported): a wait whose remaining time is
-    a float rounding residue (say 1e-17 s) rounds to 0 us, steps nothing and is retried
-    forever by Transport.recv. Here any positive wait advances at least one tick."""
-    for name in ("_read_raw", "_recv_frame"):
-        orig = getattr(transport, name, None)
-        if orig is None:
-            continue
-
-        def wrapped(timeout_s, _orig=orig):
-            return _orig(max(timeout_s, 0.001) if timeout_s > 0 else timeout_s)
-
-        setattr(transport, name, wrapped)
+    return ArmClient(url, **kw)
 
 
 def _commands(client, seen: Counter, n: int, base: int) -> tuple[int, int]:
