@@ -79,12 +79,25 @@ def _make(factory: Any, **kwargs: Any) -> Any:
         raise CliError(f"cannot build the simulator: {exc}") from exc
 
 
+def _attach_hint(server: Any) -> str:
+    kind, _, where = server.banner.partition(": ")
+    if kind == "pty":
+        return f"armctl ping --port {where}"
+    if kind == "tcp":
+        return f"armctl ping --port socket://{where}"
+    return f"armctl ping --can slcan:{where}"
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise CliError("--duration must be > 0")
     server = build_server(args)
     # the first stdout line is the endpoint, for scripts that start us and read it
     print(server.banner, flush=True)
+    if not args.json:
+        print(f"armctl sim: node(s) {args.nodes}, {args.arm}, {args.plant} plant, {args.servo} servos, "
+              f"seed {args.seed}, paced to the wall clock; try `{_attach_hint(server)}`; Ctrl-C to stop",
+              file=sys.stderr, flush=True)
 
     def on_signal(signum: int, frame: Any) -> None:
         server._stop.set()
