@@ -92,8 +92,3 @@ def isqrt(n: int) -> int:
             res >>= 1
         bit >>= 2
     return res
-
-
-def mul_q30_round(a: int, b_q30: int) -> int:
-    """``a * b`` with b in Q30 (1.0 = 2^30), rounded to nearest: int32 x int32 -> int64 -> >> 30."""
-    return (a * b_q30 + (1 << 29)) >> 30
