@@ -37,6 +37,12 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on errors")
+    link = parser.add_argument_group(
+        "link (also accepted after the command name)",
+        "armctl --port /dev/pts/3 ping  ==  armctl ping --port /dev/pts/3",
+    )
+    for flag, dest, kind in GLOBAL_LINK_OPTIONS:
+        link.add_argument(flag, dest=f"global_{dest}", type=kind, default=None, help=argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         if importlib.util.find_spec(name) is not None:
@@ -44,9 +50,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Link options a user may put before the command name; the command's own value wins.
+GLOBAL_LINK_OPTIONS = (("--port", "port", str), ("--can", "can", str), ("--node", "node", int), ("--key-file", "key_file", str))
+
+
+def apply_global_link_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    for flag, dest, _ in GLOBAL_LINK_OPTIONS:
+        value = getattr(args, f"global_{dest}")
+        if value is None:
+            continue
+        if not hasattr(args, dest):
+            parser.error(f"{flag} does not apply to `armctl {args.command}`")
+        if getattr(args, dest) in (None, 1 if dest == "node" else None):
+            setattr(args, dest, value)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    apply_global_link_options(parser, args)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
