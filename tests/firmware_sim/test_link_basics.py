@@ -122,12 +122,34 @@ def test_serial_link_filters_and_counts():
     u.rx += b"\x07" * (RX_BUF_SIZE + 5) + b"\x00"
     u.rx += _frame(P.MSG_PING, 9, 3, ping)
     frames = link.poll(max_frames=1) + link.poll() + link.poll()
-    assert [f.seq for f in frames] == [1, 3, 9]
+    assert [f.seq for f in frames if not f.reject] == [1, 3, 9]
+    # addressable rejects (intact CRC, for this node) come up for the app's NACK; the other
+    # node's frame and the bad-CRC frame do not
+    rejects = [(f.msg_id, f.seq, f.reject, f.detail, f.payload) for f in frames if f.reject]
+    assert rejects == [
+        (P.MSG_PING, 4, P.ERR_BAD_LENGTH, 3, b""),
+        (30, 5, P.ERR_UNKNOWN_MESSAGE, 0, b""),
+        (P.MSG_PONG, 6, P.ERR_UNKNOWN_MESSAGE, 0, b""),
+        (P.MSG_PING, 7, P.ERR_UNKNOWN_MESSAGE, 0x80, b""),
+    ]
     c = link.counters
     assert c["rx_ok"] == 3
     assert (c["wrong_node"], c["bad_length"], c["unknown_id"], c["bad_flags"]) == (1, 1, 2, 1)
     assert c["overflow"] == 1 and c["bad_crc"] + c["bad_cobs"] == 2
     assert link.error_total == 8
+
+
+def test_serial_rejects_for_other_nodes_are_not_handed_up():
+    u = FakeUart()
+    link = SerialLink(u, node_id=3)
+    u.rx += _frame(30, 1, 4, b"")  # unknown id, other node: counted as unknown_id only
+    u.rx += _frame(P.MSG_PING, 2, 5, bytes(4), flags=0x02)  # reserved flag, other node
+    u.rx += _frame(P.MSG_PING, 3, 9, bytes(2))  # wrong length, other node: wrong_node
+    u.rx += _frame(P.MSG_PING, 4, 0, bytes(2))  # wrong length, broadcast: addressable
+    frames = link.poll()
+    assert [(f.seq, f.reject) for f in frames] == [(4, P.ERR_BAD_LENGTH)]
+    c = link.counters
+    assert (c["unknown_id"], c["bad_flags"], c["wrong_node"], c["bad_length"]) == (1, 1, 1, 1)
 
 
 def test_serial_send():
@@ -181,8 +203,9 @@ def test_can_link_single_segmented_signed():
         can.rx.append((arb(2, P.MSG_MOVE_TO), bytes([6, hdr]) + pl[pos : pos + n]))
         pos += n
     frames = link.poll()
-    assert [(f.msg_id, f.seq) for f in frames] == [(P.MSG_PING, 5), (P.MSG_MOVE_TO, 6)]
-    assert frames[1].payload == pl
+    assert [(f.msg_id, f.seq, f.reject) for f in frames] == [
+        (P.MSG_PING, 5, 0), (P.MSG_PING, 5, P.ERR_BAD_LENGTH), (P.MSG_MOVE_TO, 6, 0)]
+    assert frames[1].detail == 2 and frames[2].payload == pl
     assert link.counters["filtered"] == 1 and link.counters["bad_length"] == 1
     # a signed ARM: SIGNATURE transfer then the message
     tail = _signed_tail(P.MSG_ARM, 8, 2, b"", 9, 1234)
@@ -192,6 +215,23 @@ def test_can_link_single_segmented_signed():
     f = link.poll()[0]
     assert f.signed and f.timestamp == 1234 and f.link_id == 9
     assert ReplayGuard().accept(f, KEY, hmac_sha256)
+
+
+def test_can_link_addressable_rejects():
+    can = FakeCan()
+    link = CanLink(can, node_id=2)
+    can.rx.append(((2 << 5) | 25, bytes([7, 1, 2])))  # unknown id
+    can.rx.append(((2 << 5) | P.MSG_PONG, bytes([8]) + bytes(6)))  # a firmware->host id
+    can.rx.append(((3 << 5) | 25, bytes([9])))  # unknown id, other node: filtered
+    can.rx.append(((2 << 5) | 25, b""))  # no seq to answer: counted only
+    segs = P.CAN_SEGMENTS[P.MSG_MOVE_TO]
+    can.rx.append(((2 << 5) | P.MSG_MOVE_TO, bytes([10, 0]) + bytes(segs[0] + 1)))  # segment DLC
+    frames = link.poll()
+    assert [(f.msg_id, f.seq, f.reject, f.detail) for f in frames] == [
+        (25, 7, P.ERR_UNKNOWN_MESSAGE, 0), (P.MSG_PONG, 8, P.ERR_UNKNOWN_MESSAGE, 0),
+        (P.MSG_MOVE_TO, 10, P.ERR_BAD_LENGTH, segs[0] + 1)]
+    c = link.counters
+    assert (c["unknown_id"], c["filtered"], c["bad_length"], c["rx_ok"]) == (3, 1, 1, 0)
 
 
 def test_can_link_timeout_and_send():

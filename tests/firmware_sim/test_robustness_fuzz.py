@@ -129,9 +129,6 @@ def test_nine_frames_in_one_burst_are_all_answered():
     assert len(pongs) == 9
 
 
-@pytest.mark.xfail(strict=True, reason="SerialLink drops frames with a valid CRC but an unknown "
-                   "id / wrong length / reserved flags without a NACK (issue 8: NACKed where "
-                   "addressable); the app's UNKNOWN_MESSAGE/BAD_LENGTH NACKs are unreachable")
 @pytest.mark.parametrize("cls", ["unknown_id", "bad_length", "bad_flags"])
 def test_addressable_rejects_are_nacked(cls):
     w = Worker(seed=4, can=False)

@@ -20,13 +20,10 @@ def test_small_run_counts(small):
     assert all(n > 0 for n in d["inputs_per_class"].values())
     assert d["faults_injected"] > 10
     for k in MUST_BE_ZERO:
-        if k != "not_nacked_addressable":
-            assert d[k] == 0, (k, d["examples"])
+        assert d[k] == 0, (k, d["examples"])
     assert {s["name"] for s in d["scenarios"]} >= {"power_cut_sweep", "host_gone", "can_faults"}
 
 
-@pytest.mark.xfail(strict=True, reason="the firmware does not NACK addressable rejected frames "
-                   "(see test_robustness_fuzz.test_addressable_rejects_are_nacked)")
 def test_small_run_passes(small):
     assert small.failed == []
 

@@ -398,6 +398,14 @@ class Firmware:
 
     # ------------------------------------------------------------------ frames
     def _handle(self, frame, link: int) -> None:
+        if frame.reject:
+            # the link refused it (unknown id, wrong length, reserved flags) but the header
+            # is intact and for us: answer so the host learns why. Not a sign of life, not
+            # cached, never executed; HEARTBEAT is never answered.
+            if frame.msg_id != P.MSG_HEARTBEAT:
+                self.links[link].send(P.MSG_NACK, frame.seq, codec.pack(
+                    P.MSG_NACK, (frame.msg_id, frame.seq, frame.reject, frame.detail)))
+            return
         self.last_host_ms = self.now_ms
         self.host_lost_latched = False
         self.link_active[link] = True

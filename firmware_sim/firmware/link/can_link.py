@@ -44,6 +44,7 @@ class CanLink:
         # pending signature per addressed node (own id, broadcast 0): [active, seq, 14 bytes, t]
         self._sig = {0: [False, 0, b"", 0], node_id: [False, 0, b"", 0]}
         self.now_ms = 0
+        self._seg_bad_length = False  # set by _segment when it rejected a segment's DLC
 
     @property
     def error_total(self) -> int:
@@ -52,8 +53,9 @@ class CanLink:
 
     # -- receive --------------------------------------------------------------------
     def poll(self, max_frames: int = 8, now_ms: int | None = None) -> list:
-        """Read received CAN frames; return completed Frames. Without ``now_ms`` each poll
-        counts as one millisecond tick."""
+        """Read received CAN frames; return completed Frames and addressable rejects
+        (``Frame.reject`` set, for the app to NACK). Without ``now_ms`` each poll counts as
+        one millisecond tick."""
         self.now_ms = self.now_ms + 1 if now_ms is None else now_ms
         self._expire()
         out: list = []
@@ -89,18 +91,23 @@ class CanLink:
                 pend[2] = sig
                 pend[3] = self.now_ms
             return None
+        # addressed to this node: a refused frame that still carries its seq goes up as a
+        # reject for the app to NACK (CAN has no CRC of ours, its own CRC passed)
         if P.LAYOUTS[msg_id] is None or P.MSG_DIR[msg_id] == P.DIR_FW:
             c["unknown_id"] += 1
-            return None
+            return self._reject(arb, data, P.ERR_UNKNOWN_MESSAGE, 0)
         lengths = P.CAN_SEGMENTS[msg_id]
         if len(lengths) == 0:
             if len(data) != 1 + P.PAYLOAD_SIZES[msg_id]:
                 c["bad_length"] += 1
-                return None
+                return self._reject(arb, data, P.ERR_BAD_LENGTH, len(data) - 1)
             payload = data[1:]
         else:
+            self._seg_bad_length = False
             payload = self._segment(arb, data, lengths)
             if payload is None:
+                if self._seg_bad_length:  # a segment with a wrong DLC ends the transfer
+                    return self._reject(arb, data, P.ERR_BAD_LENGTH, len(data) - 2)
                 return None
         seq = data[0]
         c["rx_ok"] += 1
@@ -121,11 +128,20 @@ class CanLink:
             signed_bytes=head + payload + sig[1:8],
         )
 
+    @staticmethod
+    def _reject(arb: int, data: bytes, error: int, detail: int):
+        """An addressable reject for the app's NACK; a frame without data has no seq to
+        answer and is only counted."""
+        if len(data) == 0:
+            return None
+        return Frame(arb & 0x1F, data[0], arb >> 5, 0, b"", reject=error, detail=detail)
+
     def _segment(self, arb: int, data: bytes, lengths: tuple):
         """Add one segment; the reassembled bytes after the last one, else None."""
         c = self.counters
         if len(data) < 2:
             c["bad_length"] += 1
+            self._seg_bad_length = True
             return None
         seq = data[0]
         hdr = data[1]
@@ -139,6 +155,7 @@ class CanLink:
             return None
         if len(data) != 2 + lengths[idx]:
             c["bad_length"] += 1
+            self._seg_bad_length = True
             if slot is not None:
                 slot.active = False
             return None

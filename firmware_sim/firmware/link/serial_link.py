@@ -43,7 +43,8 @@ class SerialLink:
 
     # -- receive --------------------------------------------------------------------
     def poll(self, max_frames: int = 8) -> list:
-        """Read what the UART has (bounded) and return up to ``max_frames`` good Frames."""
+        """Read what the UART has (bounded) and return up to ``max_frames`` Frames: good
+        ones, and addressable rejects (``Frame.reject`` set) that the app must NACK."""
         out: list = []
         budget = MAX_READ_PER_POLL
         chunk = self._pending
@@ -112,16 +113,19 @@ class SerialLink:
         if crc16_ccitt_false(memoryview(body)[: size - 2]) != crc_rx:
             c["bad_crc"] += 1
             return None
+        # From here the header is trustworthy (the CRC matched). A frame addressed to this
+        # node that is still refused is handed up as a reject, so the app NACKs it.
         msg_id = body[0]
+        node = body[2]
+        mine = node == self.node_id or node == 0
         if msg_id > P.MAX_MSG_ID or P.LAYOUTS[msg_id] is None or P.MSG_DIR[msg_id] == P.DIR_FW:
             c["unknown_id"] += 1
-            return None
+            return self._reject(body, P.ERR_UNKNOWN_MESSAGE, 0) if mine else None
         flags = body[3]
         if flags & ~P.FRAME_FLAG_SIGNED & 0xFF:
             c["bad_flags"] += 1
-            return None
-        node = body[2]
-        if node != self.node_id and node != 0:
+            return self._reject(body, P.ERR_UNKNOWN_MESSAGE, flags) if mine else None
+        if not mine:
             c["wrong_node"] += 1
             return None
         psize = P.PAYLOAD_SIZES[msg_id]
@@ -129,7 +133,8 @@ class SerialLink:
         end = P.HEADER_SIZE + psize
         if size != end + (P.SIG_BLOCK_SIZE if signed else 0) + P.CRC_SIZE:
             c["bad_length"] += 1
-            return None
+            got = size - P.HEADER_SIZE - P.CRC_SIZE - (P.SIG_BLOCK_SIZE if signed else 0)
+            return self._reject(body, P.ERR_BAD_LENGTH, got)
         c["rx_ok"] += 1
         payload = bytes(body[P.HEADER_SIZE : end])
         if not signed:
@@ -141,6 +146,11 @@ class SerialLink:
             signature=bytes(body[end + 7 : end + 13]),
             signed_bytes=bytes(body[: end + 7]),
         )
+
+    @staticmethod
+    def _reject(body, error: int, detail: int) -> Frame:
+        """An addressable reject: only the header survives, for the app's NACK."""
+        return Frame(body[0], body[1], body[2], body[3], b"", reject=error, detail=detail)
 
     # -- transmit -------------------------------------------------------------------
     def encode(self, msg_id: int, seq: int, payload: bytes) -> bytes:
