@@ -248,28 +248,11 @@ def engine_ann_torch_f32(arm, cfg: IkConfig) -> Engine:
     return _torch_engine(arm, cfg, "float32")
 
 
-IDEA_BLOCK_ROWS = 2048
-
-
-def chunked(fn: Callable[[np.ndarray], np.ndarray], rows: int = IDEA_BLOCK_ROWS) -> Callable[[np.ndarray], np.ndarray]:
-    """Run fn over blocks of `rows` targets. Why: one (N, 10) @ (10, 10) product with N above
-    OpenBLAS's threading threshold goes 2-threaded, and on a 2-core machine with any other
-    load that is ~20x slower (measured: 10,000 targets 5 M/s -> 0.2 M/s); blocks also stay
-    in L2."""
-
-    def run(x: np.ndarray) -> np.ndarray:
-        if len(x) <= rows:
-            return fn(x)
-        return np.concatenate([fn(x[i : i + rows]) for i in range(0, len(x), rows)])
-
-    return run
-
-
 def fast_ann_predict(model, dtype: str = "float32") -> Callable[[np.ndarray], np.ndarray]:
     """An idea for IKModel.predict, measured here only: weights pre-cast to `dtype`, the input
     normalisation folded into the first layer, the bounded head's (tanh + 1) / 2 as a
-    0.5 * tanh(z) with the offsets folded, in-place tanh (no temporaries per layer).
-    Wrap in `chunked` for large batches."""
+    0.5 * tanh(z) with the offsets folded, in-place tanh (no temporaries per layer), and
+    C-contiguous transposed weights (see `predict_contiguous`)."""
     scale = 2.0 / (model.in_max_m - model.in_min_m)
     shift = -2.0 * model.in_min_m / (model.in_max_m - model.in_min_m) - 1.0
     w0 = model.weights[0] * scale[None, :]
@@ -300,26 +283,14 @@ def fast_ann_predict(model, dtype: str = "float32") -> Callable[[np.ndarray], np
 
 def _engine_fast_ann(arm, cfg: IkConfig, dtype: str) -> Engine:
     model = _default_model(arm)
-    predict = chunked(fast_ann_predict(model, dtype))
+    predict = fast_ann_predict(model, dtype)
     return Engine(
         f"fast_ann_numpy_{dtype}",
-        f"idea: fused ann numpy {dtype}, {IDEA_BLOCK_ROWS}-row blocks",
+        f"idea: fused ann numpy {dtype}",
         batch_prepare=lambda t: np.ascontiguousarray(t, dtype=dtype),
         batch=predict,
         batch_decode=lambda q: np.asarray(q, dtype=float),
         note="not an engine: a proposal for IKModel.predict",
-    )
-
-
-def engine_ann_numpy_blocks(arm, cfg: IkConfig) -> Engine:
-    model = _default_model(arm)
-    return Engine(
-        "ann_numpy_blocks",
-        f"idea: IKModel.predict in {IDEA_BLOCK_ROWS}-row blocks",
-        batch_prepare=lambda t: t,
-        batch=chunked(model.predict),
-        batch_decode=lambda q: q,
-        note="not an engine: the smallest change to IKModel.predict",
     )
 
 
@@ -329,6 +300,35 @@ def engine_fast_ann_f64(arm, cfg: IkConfig) -> Engine:
 
 def engine_fast_ann_f32(arm, cfg: IkConfig) -> Engine:
     return _engine_fast_ann(arm, cfg, "float32")
+
+
+def predict_contiguous(model) -> Callable[[np.ndarray], np.ndarray]:
+    """IKModel.predict with one change: `h @ Wt` on a C-contiguous copy of W.T made once,
+    instead of `h @ w.T` on a transposed view. Measured here at N = 10,000: the matmuls
+    alone go from 0.17 to 10 M targets/s (the view takes a far slower path in OpenBLAS)."""
+    act = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}[model.activation]
+    wt = [np.ascontiguousarray(w.T) for w in model.weights]
+
+    def predict(p_m: np.ndarray) -> np.ndarray:
+        h = model.normalise(np.asarray(p_m, dtype=float))
+        for w, b in zip(wt[:-1], model.biases[:-1], strict=True):
+            h = act(h @ w + b)
+        z = h @ wt[-1] + model.biases[-1]
+        return model.lower_rad + (model.upper_rad - model.lower_rad) * 0.5 * (np.tanh(z) + 1.0)
+
+    return predict
+
+
+def engine_ann_numpy_contig(arm, cfg: IkConfig) -> Engine:
+    model = _default_model(arm)
+    return Engine(
+        "ann_numpy_contig",
+        "idea: IKModel.predict, contiguous W.T",
+        batch_prepare=lambda t: t,
+        batch=predict_contiguous(model),
+        batch_decode=lambda q: q,
+        note="not an engine: the smallest change to IKModel.predict",
+    )
 
 
 # -- integer engines: pure-Python firmware, vectorised, C twin ---------------------------------
@@ -607,7 +607,7 @@ ENGINES: list[Callable[..., Engine]] = [
     engine_dls,
     engine_numpy_dls,
     engine_ann_numpy,
-    engine_ann_numpy_blocks,
+    engine_ann_numpy_contig,
     engine_fast_ann_f64,
     engine_fast_ann_f32,
     engine_ann_torch,
