@@ -26,6 +26,7 @@ from hostlink.cli.common import CliError, add_arm_option, add_json_option, print
 
 SECTIONS = ("ik", "firmware", "sim", "link", "train")
 REPO_ROOT = Path(__file__).resolve().parents[2]
+TRAIN_BUDGET_S = 600.0  # issue 3: the default model trains in under 10 minutes here
 CORE_HZ = 100_000_000  # Cortex-M4 class core (issue 4: 5,000 cycles = 50 us at 100 MHz)
 TICK_HZ = 1_000
 
@@ -282,6 +283,8 @@ def run_train(res, ctx: dict) -> None:
         res.put("train.default_model.recorded_train_s", float(report["train_time_s"]))
     if goal_mm is not None:
         res.put("train.default_model.val_mean_mm", float(goal_mm))
+    if report.get("train_time_s") and report.get("epochs_run"):
+        res.put("train.default_model.recorded_epoch_ms", 1e3 * float(report["train_time_s"]) / int(report["epochs_run"]))
     if ctx["explicit"] and not ctx["quick"]:
         if goal_mm is None or "config" not in report or model.arm_name != arm.name:
             raise _SectionSkip("the default model carries no training config/val error for this arm")
@@ -321,15 +324,18 @@ def _time_to_accuracy(arm, config: dict, goal_mm: float, res) -> None:
     fields = set(TrainConfig.__dataclass_fields__)
     cfg = TrainConfig(**{k: v for k, v in config.items() if k in fields})
     recorded = res.get("train.default_model.recorded_train_s") or 600.0
-    cfg.time_limit_s = max(2.0 * float(recorded), 60.0)  # give up (MISS) at twice the recorded time
+    # Give up (MISS) at twice the recorded time, or the 10 minutes issue 3 allows, if longer.
+    cfg.time_limit_s = max(2.0 * float(recorded), TRAIN_BUDGET_S)
     t0 = time.perf_counter()
     trainer = _timed_trainer(arm, cfg, goal_mm)
     trainer.run()
     res.put("train.full.wall_s", time.perf_counter() - t0)
     res.put("train.full.epochs_n", int(trainer.state.epochs_run))
     res.put("train.full.last_val_mean_mm", float(trainer.last_val_mm or math.nan))
+    res.put("train.full.epoch_ms", 1e3 * (time.perf_counter() - t0) / max(int(trainer.state.epochs_run), 1))
     if trainer.reached_s is None:
         res.skip("train.to_default_accuracy_s", f"not reached within {cfg.time_limit_s:.0f} s")
+        res.put("train.full.gave_up_after_s", float(cfg.time_limit_s))
     else:
         res.put("train.to_default_accuracy_s", trainer.reached_s)
 
@@ -409,6 +415,14 @@ def evaluate_goals(res, sections: list[str]) -> None:
             goals.append(Goal(f"simulator, {plant} plant, 4 servos, 1 kHz, telemetry on: x real time", k,
                               res.get(k), floor, extra_ok=not res.get(f"sim.{plant}.exceptions_n"),
                               note=f"{_us(res.get(f'sim.{plant}.tick_us'))} us wall per tick" if res.get(k) else ""))
+    if "train" in sections and (res.get("train.to_default_accuracy_s") or res.get("train.full.gave_up_after_s")):
+        reached = res.get("train.to_default_accuracy_s")
+        gave_up = res.get("train.full.gave_up_after_s")
+        goals.append(Goal("training reaches the shipped model's validation mean error (issue 3: < 10 min)",
+                          "train.to_default_accuracy_s", reached if reached else gave_up, TRAIN_BUDGET_S,
+                          higher_is_better=False, extra_ok=reached is not None,
+                          note=f"{_mm(res.get('train.default_model.val_mean_mm'))} mm"
+                               + ("" if reached else f"; not reached, gave up after {gave_up:.0f} s")))
     res.goals.extend(goals)
 
 
