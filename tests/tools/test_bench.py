@@ -162,3 +162,17 @@ def test_flatten_names_other_benches_figures() -> None:
 
     out = flatten({"pty": {"ping_p50_ms": 1.0, "Commands/s": 700}, "can load": {"bus_load_pct": 15.3}}, "link")
     assert out == {"link.pty.ping_p50_ms": 1.0, "link.pty.commands_s": 700, "link.can_load.bus_load_pct": 15.3}
+
+
+def test_markdown_blocks_are_replaced_in_place(tmp_path: Path) -> None:
+    from hostlink.cli.cmd_bench import SECTIONS, write_markdown
+
+    doc = tmp_path / "PERF.md"
+    doc.write_text("# Title\n\nhand-written\n")
+    write_markdown(doc, "run 1", list(SECTIONS))
+    write_markdown(doc, "train 1", ["train"])
+    write_markdown(doc, "run 2", list(SECTIONS))
+    text = doc.read_text()
+    assert text.startswith("# Title\n\nhand-written\n")
+    assert "run 2" in text and "run 1" not in text and "train 1" in text
+    assert text.count(":begin") == 2 and text.count(":end -->") == 2
