@@ -35,8 +35,15 @@ class Uart:
         raise NotImplementedError
 
     def write(self, data: bytes) -> int:
-        """Queue bytes for transmission; returns how many fitted in the transmit ring."""
+        """Queue bytes for transmission; returns how many fitted in the transmit ring (the
+        rest is dropped and counted by the driver)."""
         raise NotImplementedError
+
+    def tx_free(self) -> int:
+        """Free bytes in the transmit ring (a driver's tx-free check, so that a frame is
+        either queued whole or not at all). A driver without one reports unbounded room;
+        the link then relies on ``write``'s count (a short write is counted as partial)."""
+        return 1 << 30
 
 
 class Can:
@@ -178,6 +185,9 @@ class NullUart(Uart):
 
     def write(self, data: bytes) -> int:
         return len(data)
+
+    def tx_free(self) -> int:
+        return 1 << 30
 
 
 class NullCan(Can):

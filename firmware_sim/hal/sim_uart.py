@@ -71,16 +71,23 @@ class SimUart(Uart):
         del rx[:max_bytes]
         return data
 
+    def tx_free(self) -> int:
+        return self.tx_capacity - len(self._tx)
+
     def write(self, data: bytes) -> int:
+        """Queue what fits in the transmit ring; returns the bytes accepted. The rest is
+        dropped and counted in ``tx_overflows``. Wire faults act after the ring (on the
+        cable), so they never change the count the firmware sees."""
         n = len(data)
+        room = self.tx_capacity - len(self._tx)
+        if n > room:
+            self.tx_overflows += n - room
+            data = data[:room]
+            n = room
         if not self.connected:
             return n  # the UART still shifts the bytes out; they reach nobody
         if self.to_host.active:
             data = self.to_host.apply(data)
-        room = self.tx_capacity - len(self._tx)
-        if len(data) > room:
-            self.tx_overflows += len(data) - room
-            data = data[:room]
         self._tx += data
         self.tx_bytes += len(data)
         return n

@@ -72,3 +72,21 @@ def test_can_rejects_are_nacked():
     assert sim.firmware.state == P.STATE_IDLE
     c = sim.firmware.links[1].counters
     assert (c["unknown_id"], c["bad_length"], c["filtered"]) == (1, 3, 1)
+
+
+def test_a_full_transmit_ring_drops_whole_frames_and_counts_them():
+    """A host that stops reading: the 8 KiB ring fills with telemetry; the firmware sends
+    only frames that fit whole, counts the rest, and every byte the host finally reads
+    decodes (no partial frame merging with the next)."""
+    sim = Sitl(telemetry_hz=500)
+    sim.run_ms(1000)  # 500 TELEMETRY frames of ~80 bytes: far more than 8 KiB
+    link = sim.firmware.links[0]
+    assert link.counters["tx_fail"] > 300 and link.counters["tx_partial"] == 0
+    assert sim.uart.tx_overflows == 0  # the link checked the free space first
+    dec = SerialDecoder()
+    pkts = dec.feed(sim.uart_host_read())
+    assert len(pkts) == link.counters["tx_ok"] and all(p.name == "TELEMETRY" for p in pkts)
+    assert dec.error_total == 0
+    sim.uart_host_write(_serial(P.MSG_PING, 9, 1, bytes(4)))
+    sim.run_ms(3)
+    assert [p.name for p in dec.feed(sim.uart_host_read())].count("PONG") == 1

@@ -21,6 +21,15 @@ def test_uart_rx_ring_overflow_is_counted_and_order_kept():
     assert u.read(10) == b""
 
 
+def test_uart_tx_ring_returns_the_bytes_it_accepted():
+    u = SimUart(tx_capacity=10)
+    assert u.tx_free() == 10
+    assert u.write(b"abcdef") == 6 and u.tx_free() == 4
+    assert u.write(b"ghijkl") == 4 and u.tx_overflows == 2
+    assert u.tx_free() == 0 and u.write(b"m") == 0 and u.tx_overflows == 3
+    assert u.host_read() == b"abcdefghij" and u.tx_free() == 10
+
+
 def test_uart_wire_faults_are_seeded_and_at_the_set_rate():
     def run(seed: int) -> tuple[bytes, int, int]:
         u = SimUart(seed=seed, rx_capacity=1 << 20)

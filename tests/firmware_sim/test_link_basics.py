@@ -20,10 +20,14 @@ def hmac_sha256(key: bytes, data: bytes) -> bytes:
 
 
 class FakeUart:
-    def __init__(self, write_limit: int | None = None) -> None:
+    def __init__(self, write_limit: int | None = None, free: int = 1 << 20) -> None:
         self.rx = bytearray()
         self.tx = bytearray()
-        self.write_limit = write_limit
+        self.write_limit = write_limit  # a driver that takes less than it said it had room for
+        self.free = free
+
+    def tx_free(self) -> int:
+        return self.free
 
     def read(self, max_bytes: int) -> bytes:
         d = bytes(self.rx[:max_bytes])
@@ -161,7 +165,16 @@ def test_serial_send():
     body = cobs.decode(bytes(u.tx[:-1]))
     assert body[:4] == bytes([P.MSG_PONG, 9, 3, 0])
     assert crc16_ccitt_false(body[:-2]) == body[-2] | body[-1] << 8
-    assert not SerialLink(FakeUart(write_limit=3), 3).send(P.MSG_PING, 0, bytes(4))
+    partial = SerialLink(FakeUart(write_limit=3), 3)
+    assert not partial.send(P.MSG_PING, 0, bytes(4))
+    assert partial.counters["tx_partial"] == 1 and partial.counters["tx_fail"] == 1
+    # no room for the whole frame: nothing is written, the frame is counted as not sent
+    full = FakeUart(free=len(link.encode(P.MSG_PING, 0, bytes(4))) - 1)
+    small = SerialLink(full, 3)
+    assert not small.send(P.MSG_PING, 0, bytes(4)) and full.tx == b""
+    assert small.counters["tx_fail"] == 1 and small.counters["tx_partial"] == 0
+    full.free += 1
+    assert small.send(P.MSG_PING, 0, bytes(4)) and full.tx[-1] == 0
 
 
 def _signed_tail(msg_id, seq, node, payload, link_id, ts, key=KEY):

@@ -3,8 +3,6 @@ watchdog reset under a hung loop, and calibration changes while outputs are held
 
 from __future__ import annotations
 
-import pytest
-
 from firmware_sim.generated import protocol_defs as P
 from hostlink.errors import ArmNack
 from hostlink.protocol.framing import encode_serial
@@ -100,10 +98,6 @@ def test_dry_run_in_fault_has_no_pulses():
             assert s.pwm.outputs_us == (0, 0, 0, 0)
 
 
-@pytest.mark.xfail(strict=True, reason="firmware.py _on_arm/_track_measured clamp the measured "
-                   "position into the joint limits and put that pulse straight on the pins: a "
-                   "servo standing outside its limits (pushed by hand, or after a calibration "
-                   "change) jumps there at once, far above the slew limit")
 def test_arm_with_a_joint_outside_its_limits_does_not_jump():
     from hostlink.selftest.invariants import slew_limit_us
 
@@ -115,3 +109,25 @@ def test_arm_with_a_joint_outside_its_limits_does_not_jump():
     assert b.fw.state == P.STATE_ARMED
     first = b.pwm.outputs_us[0]
     assert abs(first - 2300) <= slew_limit_us(b.fw.values, 0), first
+
+
+def test_arm_outside_the_range_slews_in_and_then_holds_inside_the_calibration():
+    from firmware_sim.firmware.app import config as C
+    from hostlink.selftest.invariants import slew_limit_us
+
+    b = FuzzBoard(seed=2)
+    hi = max(b.fw.values[C.I_PULSE_LOWER + 2], b.fw.values[C.I_PULSE_UPPER + 2])
+    b.sitl.plant.servos[2].pos_us = float(hi + 250)  # elbow pushed 250 us past its end
+    b.step_ms(40)
+    seen: list[int] = []
+    b.on_frame = lambda out: seen.append(out[2])
+    _cmd(b, "ARM", 1)
+    b.step_ms(600)
+    limit = slew_limit_us(b.fw.values, 2)
+    steps = [abs(q - p) for p, q in zip(seen, seen[1:], strict=False)]
+    assert abs(seen[0] - (hi + 250)) <= limit, seen[:3]
+    assert max(steps) <= limit, (max(steps), limit)
+    # it walks in at the slew rate, never back out, and ends on the calibrated end
+    assert all(q <= p for p, q in zip(seen, seen[1:], strict=False)), seen
+    assert seen[-1] == hi and sum(1 for p in seen if p > hi) >= 250 // limit
+    assert b.fw.state == P.STATE_ARMED and b.fw.fault_flags == 0  # no following-error trip

@@ -21,7 +21,7 @@ from firmware_sim.firmware.app.intmath import crc32
 from firmware_sim.generated import protocol_defs as P
 
 MAGIC = 0x434D5241
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: pulse_snap added (a format-1 record is ignored: factory defaults)
 KEY_BYTES = 32
 BLANK_WORD = 0xFFFFFFFF
 
@@ -51,6 +51,7 @@ I_TELEMETRY_HZ = PARAM_INDEX[P.PARAM_TELEMETRY_HZ][0]
 I_HEARTBEAT_TIMEOUT_MS = PARAM_INDEX[P.PARAM_HEARTBEAT_TIMEOUT_MS][0]
 I_FOLLOWING_ERROR_MDEG = PARAM_INDEX[P.PARAM_FOLLOWING_ERROR_MDEG][0]
 I_DRY_RUN = PARAM_INDEX[P.PARAM_DRY_RUN][0]
+I_PULSE_SNAP = PARAM_INDEX[P.PARAM_PULSE_SNAP][0]
 I_LOWER = PARAM_INDEX[P.PARAM_LOWER_MDEG][0]
 I_UPPER = PARAM_INDEX[P.PARAM_UPPER_MDEG][0]
 I_PULSE_LOWER = PARAM_INDEX[P.PARAM_PULSE_AT_LOWER_US][0]
@@ -74,6 +75,7 @@ def factory_defaults(arm, node_id: int) -> list[int]:
     v[I_HEARTBEAT_TIMEOUT_MS] = DEFAULT_HEARTBEAT_TIMEOUT_MS
     v[I_FOLLOWING_ERROR_MDEG] = DEFAULT_FOLLOWING_ERROR_MDEG
     v[I_DRY_RUN] = 0
+    v[I_PULSE_SNAP] = 1
     for j in range(N_JOINTS):
         v[I_LOWER + j] = arm.LOWER_MDEG[j]
         v[I_UPPER + j] = arm.UPPER_MDEG[j]

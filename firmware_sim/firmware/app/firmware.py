@@ -54,6 +54,8 @@ CYCLES_FRAME_RX = 3_000
 CYCLES_SERVO_TASK = 6_000
 CYCLES_TELEMETRY = 9_000
 CYCLES_FK = 4_000
+SNAP_FKS = 125  # IkSolver.snap_pulses: 5 x 5 x 5 integer FKs (+-2 us on each pitch joint)
+SOLVER_CYCLES_FK = 240  # the solver's own integer FK estimate, when its tables don't say
 
 LINK_SERIAL = 0
 LINK_CAN = 1
@@ -140,6 +142,16 @@ class Firmware:
         self.cmd_mdeg = [0] * N_JOINTS
         self.meas_mdeg = [0] * N_JOINTS
         self.pulses_us = [0] * N_JOINTS
+        self.pin_mdeg = [0] * N_JOINTS  # angle of the pulse on the pins (following error)
+        self.adc_raw = [0] * N_JOINTS
+        # pulse snapping: the target of the Cartesian move under way (um), and the snapped
+        # pulses held once it has ended (None: per-joint rounding of the setpoint)
+        self.snap_goal = None
+        self.snap_us = None
+        tables = getattr(self.ik, "tables", None)
+        self.cycles_snap = SNAP_FKS * getattr(tables, "CYCLES_FK", SOLVER_CYCLES_FK)
+        self.snaps = 0
+        self.arms = 0  # ARMs from IDLE (a checker tells the first frame after one by it)
         self._fk_key = None
         self._fk_um = (0, 0, 0)
         self._apply_config()
@@ -210,6 +222,7 @@ class Firmware:
         self.next_telemetry_ms = self.now_ms + self.telemetry_period_ms if hz > 0 else 1 << 62
         self.heartbeat_timeout_ms = v[C.I_HEARTBEAT_TIMEOUT_MS]
         self.following_error_mdeg = v[C.I_FOLLOWING_ERROR_MDEG]
+        self.pulse_snap = v[C.I_PULSE_SNAP]
         if self.booted:
             self.dry_run = 1 if (v[C.I_DRY_RUN] or self.hal.gpio.dry_run_strap()) else 0
         home = self.arm.HOME_MDEG
@@ -283,18 +296,38 @@ class Firmware:
     def _read_feedback(self) -> None:
         adc = self.hal.adc
         meas = self.meas_mdeg
+        raw = self.adc_raw
         for j in range(N_JOINTS):
             den = self.adc_den[j]
-            meas[j] = self.lower[j] + (2 * (adc.read(j) * self.adc_k[j] + self.adc_off[j]) + den) // (2 * den)
+            a = adc.read(j)
+            raw[j] = a
+            meas[j] = self.lower[j] + (2 * (a * self.adc_k[j] + self.adc_off[j]) + den) // (2 * den)
 
     def _track_measured(self) -> None:
-        """While disarmed the setpoint follows the arm, so arming starts where it stands."""
+        """While disarmed the setpoint follows the arm (clamped into the limits), so arming
+        starts where it stands."""
         m = self.meas_mdeg
         target = [clamp(m[j], self.lower[j], self.upper[j]) for j in range(N_JOINTS)]
         self.traj.reset_at(target)
+        self.snap_goal = None
+        self.snap_us = None
         for j in range(N_JOINTS):
             self.cmd_mdeg[j] = target[j]
+            self.pin_mdeg[j] = target[j]
             self.pulses_us[j] = self.pulse_for(j, target[j])
+
+    def measured_pulse_us(self, j: int) -> int:
+        """The pulse at which the potentiometer says servo j stands (board wiring: the ADC
+        spans 500..2500 us), whatever the calibration says."""
+        return ADC_PULSE_AT_ZERO_US + div_round(self.adc_raw[j] * ADC_PULSE_SPAN_US, ADC_FULL_SCALE)
+
+    def angle_for(self, j: int, pulse_us: int) -> int:
+        """Calibration inverse, unclamped: the joint angle (mdeg) a pulse commands."""
+        num = (pulse_us - self.p_lower[j]) * (self.upper[j] - self.lower[j])
+        den = self.p_upper[j] - self.p_lower[j]
+        if den < 0:
+            num, den = -num, -den
+        return self.lower[j] + div_round(num, den)
 
     def pulse_for(self, j: int, mdeg: int) -> int:
         """Calibration: angle -> pulse, clamped to the calibrated pulse range."""
@@ -313,11 +346,11 @@ class Firmware:
             return  # FAULT holds the last pulses; IDLE/ESTOP outputs are off
         # following error: the setpoint already on the pins vs the potentiometers
         if not self.dry_run:
-            cmd = self.cmd_mdeg
+            pin = self.pin_mdeg
             meas = self.meas_mdeg
             worst = 0
             for j in range(N_JOINTS):
-                e = cmd[j] - meas[j]
+                e = pin[j] - meas[j]
                 if e < 0:
                     e = -e
                 if e > worst:
@@ -334,23 +367,48 @@ class Firmware:
                 self._linear_step()
             elif not self.traj.step() and state == P.STATE_MOVING:
                 self.state = P.STATE_HOLD
+                self._move_done()
         traj = self.traj
         cmd = self.cmd_mdeg
+        pin = self.pin_mdeg
         pulses = self.pulses_us
+        snap = self.snap_us
         pwm = self.hal.pwm
         for j in range(N_JOINTS):
             c = clamp(traj.position_mdeg(j), self.lower[j], self.upper[j])
             cmd[j] = c
-            p = self.pulse_for(j, c)
+            p = self.pulse_for(j, c) if snap is None else snap[j]
+            # slew limit from the pulse on the pins; after ARM that is where the servo
+            # stood, so a servo outside its range is brought in at the slew rate
             last = pulses[j]
             s = self.slew_us[j]
             if p > last + s:
                 p = last + s
+                pin[j] = self.angle_for(j, p)
             elif p < last - s:
                 p = last - s
+                pin[j] = self.angle_for(j, p)
+            else:
+                pin[j] = c
             pulses[j] = p
             pwm.set_pulse_us(j, p)
         self._check_can()
+
+    def _move_done(self) -> None:
+        """A move has reached its final target. After a Cartesian one, hold the integer
+        pulses that land the tip closest to it (once per move: 125 integer FKs)."""
+        goal = self.snap_goal
+        self.snap_goal = None
+        if goal is None or not self.pulse_snap:
+            return
+        snap = getattr(self.ik, "snap_pulses", None)
+        if snap is None:
+            return
+        traj = self.traj
+        final = [clamp(traj.position_mdeg(j), self.lower[j], self.upper[j]) for j in range(N_JOINTS)]
+        self.snap_us = list(snap(final, goal, self.p_lower, self.p_upper, self.lower, self.upper))
+        self.tick_cycles += self.cycles_snap
+        self.snaps += 1
 
     def _check_can(self) -> None:
         can = self.hal.can
@@ -372,6 +430,7 @@ class Firmware:
     def _enter_fault(self, bit: int) -> None:
         self._flag(bit)
         self.linear = None
+        self.snap_goal = None
         self.traj.moving = False
         if self.state != P.STATE_ESTOP:
             self.state = P.STATE_FAULT  # PWM keeps the last pulses: outputs held
@@ -379,11 +438,16 @@ class Firmware:
     def _enter_estop(self) -> None:
         self._flag(P.FAULT_BIT_ESTOP)
         self.linear = None
+        self.snap_goal = None
+        self.snap_us = None
         self.hal.pwm.enable_outputs(False)
         self.traj.reset_at(self.cmd_mdeg)
         self.state = P.STATE_ESTOP
 
     def _controlled_stop(self) -> None:
+        if self.state == P.STATE_MOVING:  # an arm already holding keeps its snapped pulses
+            self.snap_goal = None
+            self.snap_us = None
         self.linear = None
         self.traj.stop(self.lower, self.upper)
         self.state = P.STATE_HOLD
@@ -470,10 +534,17 @@ class Firmware:
         if s == P.STATE_IDLE:
             self._read_feedback()
             self._track_measured()
+            # the first pulse is where the servo stands, even outside its calibrated range:
+            # the servo task then slews it toward the (clamped) setpoint at the slew rate
             for j in range(N_JOINTS):
-                self.hal.pwm.set_pulse_us(j, self.pulses_us[j])
+                p = clamp(self.measured_pulse_us(j), P.PARAM_PULSE_AT_LOWER_US_MIN,
+                          P.PARAM_PULSE_AT_UPPER_US_MAX)
+                self.pulses_us[j] = p
+                self.pin_mdeg[j] = self.angle_for(j, p)
+                self.hal.pwm.set_pulse_us(j, p)
             self._arm_outputs()
             self.following_count = 0
+            self.arms += 1
             self.state = P.STATE_ARMED
             return self._ack()
         if (ARMED_STATES >> s) & 1:
@@ -499,6 +570,8 @@ class Firmware:
 
     def _start_joint_move(self, target, duration_ms: int, speed_pct: int):
         self.linear = None
+        self.snap_goal = None
+        self.snap_us = None
         t_ms = self.traj.plan(target, self._speed_limits(speed_pct), self.amax, duration_ms)
         self.state = P.STATE_MOVING
         return self._ack(t_ms)
@@ -557,9 +630,15 @@ class Firmware:
             if not flags & P.FLAG_ALLOW_CLAMP_MASK:
                 return self._nack(P.ERR_UNREACHABLE, dist)
             self.clamps += 1
+        # snapping trades the tip against the wrist pitch, so only a free pitch is snapped
+        goal = None if pitch is not None else (self.nearest_um if unreachable else (x, y, z))
         if flags & P.FLAG_LINEAR_MASK:
-            return self._start_linear((x, y, z), pitch, joints, duration_ms, speed_pct, flags)
-        return self._start_joint_move(joints, duration_ms, speed_pct)
+            reply = self._start_linear((x, y, z), pitch, joints, duration_ms, speed_pct, flags)
+        else:
+            reply = self._start_joint_move(joints, duration_ms, speed_pct)
+        if self.state == P.STATE_MOVING:
+            self.snap_goal = goal
+        return reply
 
     # straight-line moves: sampled every LINEAR_SAMPLE_FRAMES, joints interpolated between
     def _start_linear(self, goal_um, pitch, goal_joints, duration_ms: int, speed_pct: int, flags: int):
@@ -576,6 +655,8 @@ class Firmware:
             v = peak_speed(length, a, duration_ms, v)
             total = trapezoid_time_ms(length, v, a)
         self.traj.reset_at(self.cmd_mdeg)
+        self.snap_goal = None
+        self.snap_us = None
         self.linear = {
             "start": start, "delta": d, "length": length, "v": v, "a": a, "total_ms": total,
             "t_ms": 0, "frame": 0, "pitch": pitch, "clamp": flags & P.FLAG_ALLOW_CLAMP_MASK,
@@ -619,6 +700,7 @@ class Firmware:
             if lin["last"]:
                 self.linear = None
                 self.state = P.STATE_HOLD
+                self._move_done()
                 return
             self._linear_sample()
 

@@ -27,7 +27,12 @@ class SerialLink:
     def __init__(self, uart, node_id: int) -> None:
         self.uart = uart
         self.node_id = node_id
-        self.counters = {"rx_ok": 0, "tx_ok": 0, "tx_fail": 0}
+        # the driver's tx-free check (Uart.tx_free); a bare driver without one is trusted to
+        # report short writes, which are then counted as partial frames
+        self._tx_free = getattr(uart, "tx_free", None)
+        # tx_fail: frames not sent (no room in the transmit ring, or refused); tx_partial:
+        # of those, frames the driver took only part of
+        self.counters = {"rx_ok": 0, "tx_ok": 0, "tx_fail": 0, "tx_partial": 0}
         for k in ERROR_KEYS:
             self.counters[k] = 0
         self._buf = bytearray(RX_BUF_SIZE)
@@ -172,7 +177,13 @@ class SerialLink:
             self.counters["tx_fail"] += 1
             return False
         data = self.encode(msg_id, seq, payload)
+        # a frame goes out whole or not at all: a truncated one would lack its delimiter and
+        # merge with the next frame at the host
+        if self._tx_free is not None and self._tx_free() < len(data):
+            self.counters["tx_fail"] += 1
+            return False
         if self.uart.write(data) != len(data):
+            self.counters["tx_partial"] += 1  # the driver took part of it (not after a tx-free check)
             self.counters["tx_fail"] += 1
             return False
         self.counters["tx_ok"] += 1
