@@ -55,6 +55,7 @@ HELP_DEFAULTS = {
     "max_fail": 6,
     "warmup_epochs": 0,
     "lr": 0.003,
+    "adam_batch": 256,
     "lbfgs_steps": 0,
 }
 
@@ -90,6 +91,7 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
         help=f"LM: stop after this many epochs without a better validation loss (default: {d['max_fail']})")
     opt("--warmup-epochs", type=int, help=f"LM: Adam epochs before LM starts (default: {d['warmup_epochs']})")
     opt("--lr", type=float, help=f"Adam learning rate (default: {d['lr']:g})")
+    opt("--adam-batch", type=int, help=f"Adam: points per step (default: {d['adam_batch']})")
     opt("--lbfgs-steps", type=int, help=f"Adam: L-BFGS iterations after Adam (default: {d['lbfgs_steps']})")
     opt("--time-limit", type=float, metavar="SECONDS", help="stop after this many seconds, keeping the best model")
     opt("--out", required=True, metavar="PATH", help="write PATH.json + PATH.npz (+ PATH.report.json)")
@@ -147,7 +149,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if "hidden" in given:
         given["hidden"] = _parse_hidden(given["hidden"])
     cfg = TrainConfig(**given, time_limit_s=args.time_limit)
-    if cfg.posture_weight < 0 or cfg.lm_batch < 1 or cfg.max_fail < 1 or cfg.lr <= 0:
+    if cfg.posture_weight < 0 or min(cfg.lm_batch, cfg.adam_batch) < 1 or cfg.max_fail < 1 or cfg.lr <= 0:
         raise CliError("--posture-weight >= 0, --lm-batch >= 1, --max-fail >= 1 and --lr > 0 expected")
     try:
         model, report = train(arm, cfg, progress=not args.quiet)
