@@ -131,3 +131,35 @@ def test_arm_outside_the_range_slews_in_and_then_holds_inside_the_calibration():
     assert all(q <= p for p, q in zip(seen, seen[1:], strict=False)), seen
     assert seen[-1] == hi and sum(1 for p in seen if p > hi) >= 250 // limit
     assert b.fw.state == P.STATE_ARMED and b.fw.fault_flags == 0  # no following-error trip
+
+
+def test_disarm_and_arm_within_one_frame_continue_from_the_pins():
+    """DISARM then ARM before the next PWM latch: the servo never lost its pulse and may
+    still be on its way to it, so the pins continue from the last pulse, not from the ADC."""
+    from hostlink.selftest.invariants import slew_limit_us
+
+    b = FuzzBoard(seed=3)
+    b.step_ms(40)
+    _cmd(b, "ARM", 1)
+    seen: list[tuple[int, ...]] = []
+    b.on_frame = lambda out: seen.append(out)
+    b.serial_write(_move(2))
+    b.step_ms(150)  # mid-move
+    b.serial_write(encode_serial(Packet("STOP", 3, 1, {})))
+    for _ in range(2000):
+        b.step_ms(1)
+        if b.fw.state == P.STATE_HOLD:
+            break
+    n = len(seen)
+    # the horn trails its pulse by 3 slew steps (a loaded servo on its way): an ARM that
+    # started from the ADC would step the pins by that much in one frame
+    lag = 3 * slew_limit_us(b.fw.values, 0)
+    b.sitl.plant.servos[0].pos_us = float(seen[-1][0] + lag)
+    b.serial_write(encode_serial(Packet("DISARM", 4, 1, {})) + encode_serial(Packet("ARM", 5, 1, {})))
+    b.step_ms(1)
+    assert b.fw.state == P.STATE_ARMED and b.fw.frames_off == 0
+    b.step_ms(40)
+    before, after = seen[n - 1], seen[n]
+    assert all(after)
+    for j in range(4):
+        assert abs(after[j] - before[j]) <= slew_limit_us(b.fw.values, j), (before, after)

@@ -152,6 +152,7 @@ class Firmware:
         self.cycles_snap = SNAP_FKS * getattr(tables, "CYCLES_FK", SOLVER_CYCLES_FK)
         self.snaps = 0
         self.arms = 0  # ARMs from IDLE (a checker tells the first frame after one by it)
+        self.frames_off = 1 << 30  # PWM frames latched since the outputs went off
         self._fk_key = None
         self._fk_um = (0, 0, 0)
         self._apply_config()
@@ -339,6 +340,7 @@ class Firmware:
         self._read_feedback()
         state = self.state
         if (DISARMED_STATES >> state) & 1:
+            self.frames_off += 1
             if state == P.STATE_IDLE:
                 self._track_measured()
             elif state == P.STATE_FAULT:
@@ -440,6 +442,8 @@ class Firmware:
         self.linear = None
         self.snap_goal = None
         self.snap_us = None
+        if (ARMED_STATES >> self.state) & 1 or self.state == P.STATE_FAULT:
+            self.frames_off = 0  # the pins were live until now
         self.hal.pwm.enable_outputs(False)
         self.traj.reset_at(self.cmd_mdeg)
         self.state = P.STATE_ESTOP
@@ -532,13 +536,17 @@ class Firmware:
     def _on_arm(self, v):
         s = self.state
         if s == P.STATE_IDLE:
+            # outputs switched off within this PWM frame (DISARM or RESET_FAULT, then ARM):
+            # the pins never stopped, and a servo still on its way to the last pulse keeps
+            # going there; otherwise start from where each servo stands
+            last = list(self.pulses_us) if self.frames_off == 0 else None
             self._read_feedback()
             self._track_measured()
             # the first pulse is where the servo stands, even outside its calibrated range:
             # the servo task then slews it toward the (clamped) setpoint at the slew rate
             for j in range(N_JOINTS):
-                p = clamp(self.measured_pulse_us(j), P.PARAM_PULSE_AT_LOWER_US_MIN,
-                          P.PARAM_PULSE_AT_UPPER_US_MAX)
+                p = last[j] if last is not None and last[j] else self.measured_pulse_us(j)
+                p = clamp(p, P.PARAM_PULSE_AT_LOWER_US_MIN, P.PARAM_PULSE_AT_UPPER_US_MAX)
                 self.pulses_us[j] = p
                 self.pin_mdeg[j] = self.angle_for(j, p)
                 self.hal.pwm.set_pulse_us(j, p)
@@ -557,6 +565,8 @@ class Firmware:
             return self._nack(P.ERR_BUSY, s)
         if s == P.STATE_ARMED or s == P.STATE_HOLD or s == P.STATE_IDLE:
             self.linear = None
+            if s != P.STATE_IDLE:
+                self.frames_off = 0
             self.hal.pwm.enable_outputs(False)
             self.state = P.STATE_IDLE
             return self._ack()
@@ -728,6 +738,8 @@ class Firmware:
         self.last_fault = NO_FAULT if not keep else P.FAULT_BIT_CAN_BUS_OFF
         self.following_count = 0
         if s == P.STATE_FAULT or s == P.STATE_ESTOP:
+            if s == P.STATE_FAULT:  # FAULT held the pulses on the pins until now
+                self.frames_off = 0
             self.hal.pwm.enable_outputs(False)
             self.state = P.STATE_IDLE
         return self._ack()
