@@ -56,6 +56,7 @@ class TrainConfig:
     sampling: str = "mixed"  # joint | workspace | mixed (see ik_net.data)
     posture_weight: float = 1e-3
     time_limit_s: float | None = None
+    threads: int = 2  # torch CPU threads; fixed, so a seed gives the same weights
     # Levenberg-Marquardt (MATLAB trainlm defaults)
     lm_batch: int = 4_000  # points per LM epoch (a fresh random subset when n_train is larger)
     mu: float = 1e-3
@@ -211,7 +212,7 @@ class Trainer:
     def __init__(self, arm: Arm, cfg: TrainConfig, progress: bool = True) -> None:
         validate_config(cfg)
         self.arm, self.cfg, self.progress = arm, cfg, progress
-        self.gen = set_determinism(cfg.seed)
+        self.gen = set_determinism(cfg.seed, cfg.threads)
         ds = make_dataset(arm, cfg.n_train, cfg.n_val, 0, seed=cfg.seed, sampling=cfg.sampling)
         t = lambda a: torch.as_tensor(a, dtype=DTYPE)  # noqa: E731
         self.p_train, self.q_train = t(ds["train"].p_m), t(ds["train"].q_rad)

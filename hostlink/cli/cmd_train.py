@@ -56,6 +56,7 @@ HELP_DEFAULTS = {
     "warmup_epochs": 0,
     "lr": 0.003,
     "adam_batch": 256,
+    "threads": 2,
     "lbfgs_steps": 0,
 }
 
@@ -93,6 +94,8 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     opt("--lr", type=float, help=f"Adam learning rate (default: {d['lr']:g})")
     opt("--adam-batch", type=int, help=f"Adam: points per step (default: {d['adam_batch']})")
     opt("--lbfgs-steps", type=int, help=f"Adam: L-BFGS iterations after Adam (default: {d['lbfgs_steps']})")
+    opt("--threads", type=int,
+        help=f"torch CPU threads (default: {d['threads']}); 1 wastes far less CPU on a busy machine")
     opt("--time-limit", type=float, metavar="SECONDS", help="stop after this many seconds, keeping the best model")
     opt("--out", required=True, metavar="PATH", help="write PATH.json + PATH.npz (+ PATH.report.json)")
     opt("--quiet", action="store_true", help="no progress bar")
@@ -149,7 +152,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if "hidden" in given:
         given["hidden"] = _parse_hidden(given["hidden"])
     cfg = TrainConfig(**given, time_limit_s=args.time_limit)
-    if cfg.posture_weight < 0 or min(cfg.lm_batch, cfg.adam_batch) < 1 or cfg.max_fail < 1 or cfg.lr <= 0:
+    if cfg.posture_weight < 0 or min(cfg.lm_batch, cfg.adam_batch, cfg.threads) < 1 or cfg.max_fail < 1 or cfg.lr <= 0:
         raise CliError("--posture-weight >= 0, --lm-batch >= 1, --max-fail >= 1 and --lr > 0 expected")
     try:
         model, report = train(arm, cfg, progress=not args.quiet)

@@ -33,7 +33,7 @@ def test_eval_plain_prints_the_table(capsys):
 def test_train_tiny_via_cli_then_eval_it(tmp_path, capsys):
     out = tmp_path / "tiny"
     rc = main(["train", "--hidden", "4,4", "--epochs", "3", "--n-train", "400", "--n-val", "100",
-               "--lm-batch", "400", "--sampling", "joint", "--seed", "3", "--out", str(out), "--quiet"])
+               "--lm-batch", "400", "--sampling", "joint", "--seed", "3", "--threads", "1", "--out", str(out), "--quiet"])
     assert rc == 0
     assert "wrote" in capsys.readouterr().out
     model = load_model(out)

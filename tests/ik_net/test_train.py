@@ -18,7 +18,7 @@ def arm():
 
 
 def _tiny(**kw) -> TrainConfig:
-    base = dict(hidden=[6, 6], n_train=1500, n_val=300, epochs=25, lm_batch=1500, max_fail=25, seed=1, sampling="joint")
+    base = dict(hidden=[6, 6], n_train=1500, n_val=300, epochs=25, lm_batch=1500, max_fail=25, seed=1, sampling="joint", threads=1)
     return TrainConfig(**(base | kw))
 
 
