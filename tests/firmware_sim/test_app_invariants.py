@@ -108,3 +108,22 @@ def test_firmware_app_is_integer_only():
             if isinstance(node, ast.Call) and getattr(node.func, "id", "") == "float":
                 offenders.append(f"{path.name}:{node.lineno} float()")
     assert offenders == []
+
+
+def test_a_lower_speed_limit_mid_move_applies_from_the_next_latch():
+    """The compare registers hold the next frame's pulse, computed under the old slew limit;
+    a CONFIG_SET of max_speed mid-move must not let that pulse through at the old rate."""
+    sim = Sitl(servo="MG996R", seed=3)
+    host = Host(sim)
+    sim.run_ms(1)
+    host.ok("ARM")
+    host.move_joints((0, 0, 0, 0))
+    sim.run_ms(50)
+    frames = [sim.pwm.outputs_us]
+    host.ok("CONFIG_SET", param=P.PARAM_MAX_SPEED_MDEG_S, value=1000)  # joint 0: slew 1 us
+    for _ in range(5):
+        sim.run_ms(20)
+        frames.append(sim.pwm.outputs_us)
+    steps = [abs(b[0] - a[0]) for a, b in zip(frames, frames[1:], strict=False)]
+    assert sim.firmware.slew_us[0] == 1 and max(steps) <= 1, frames
+    assert steps[-1] == 1  # still moving, now at the new limit

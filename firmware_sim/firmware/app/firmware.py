@@ -141,7 +141,8 @@ class Firmware:
         self.traj = JointTrajectory(N_JOINTS)
         self.cmd_mdeg = [0] * N_JOINTS
         self.meas_mdeg = [0] * N_JOINTS
-        self.pulses_us = [0] * N_JOINTS
+        self.pulses_us = [0] * N_JOINTS  # in the PWM compare registers (latched next frame)
+        self.latched_us = [0] * N_JOINTS  # latched at this frame's start: on the pins now
         self.pin_mdeg = [0] * N_JOINTS  # angle of the pulse on the pins (following error)
         self.adc_raw = [0] * N_JOINTS
         # pulse snapping: the target of the Cartesian move under way (um), and the snapped
@@ -374,6 +375,7 @@ class Firmware:
         cmd = self.cmd_mdeg
         pin = self.pin_mdeg
         pulses = self.pulses_us
+        self.latched_us[:] = pulses
         snap = self.snap_us
         pwm = self.hal.pwm
         for j in range(N_JOINTS):
@@ -778,6 +780,16 @@ class Firmware:
             return err
         self.values[entry[0]] = value
         self._apply_config()
+        if C.I_SPEED <= entry[0] < C.I_SPEED + N_JOINTS and (ARMED_STATES >> self.state) & 1:
+            # a lower speed limit applies from the next latch: the preloaded pulse was
+            # computed under the old slew limit, so bring it within the new one
+            j = entry[0] - C.I_SPEED
+            s = self.slew_us[j]
+            last = self.latched_us[j]
+            if last:
+                p = clamp(self.pulses_us[j], last - s, last + s)
+                self.pulses_us[j] = p
+                self.hal.pwm.set_pulse_us(j, p)
         return 0
 
     def _on_config_set(self, v):
