@@ -415,14 +415,6 @@ def engine_fixed_vec(arm, cfg: IkConfig) -> Engine:
     )
 
 
-def _find_callable(module, names: tuple[str, ...]) -> Callable:
-    for name in names:
-        func = getattr(module, name, None)
-        if callable(func):
-            return func
-    raise Skip(f"{module.__name__} has none of {', '.join(names)}()")
-
-
 def build_c_twin(arm_name: str) -> Path:
     """`armctl export --c DIR`, then cc -O2 -shared -fPIC into a cache dir keyed by the source."""
     cc = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
@@ -879,13 +871,6 @@ def fmt_pct(v: float | None) -> str:
     return "100" if v == 100.0 else f"{math.floor(v * 100) / 100:.2f}"
 
 
-def ratio_stats(res: Results, num_key: str, den_key: str) -> float | None:
-    a, b = res.get(num_key), res.get(den_key)
-    if a is None or b is None or not b:
-        return None
-    return float(a) / float(b)
-
-
 def _main() -> int:
     import argparse
     import json
@@ -904,4 +889,4 @@ if __name__ == "__main__":
     sys.exit(_main())
 
 
-__all__ = ["IkConfig", "run_ik_bench", "Stat"]
+__all__ = ["IkConfig", "run_ik_bench", "run_firmware_cost", "Stat"]
