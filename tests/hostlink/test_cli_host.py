@@ -8,6 +8,7 @@ import math
 import pytest
 
 from hostlink.cli.main import main
+from hostlink.protocol.schema import load_schema
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:
@@ -87,7 +88,9 @@ def test_config_commands(capsys) -> None:
     rc, d = run_json(capsys, "config", "save")
     assert rc == 0 and d["result"] >= 1
     rc, d = run_json(capsys, "config", "list")
-    assert rc == 0 and len(d["params"]) == 5 + 6 * 4 and d["params"]["upper_mdeg[3]"] == 90000
+    params = load_schema().params.values()
+    n_params = sum(4 if p.per_joint else 1 for p in params)  # every schema param, per joint x4
+    assert rc == 0 and len(d["params"]) == n_params and d["params"]["upper_mdeg[3]"] == 90000
     rc, d = run_json(capsys, "config", "set", "telemetry_hz", "9999")
     assert rc == 3 and d["error"] == "OUT_OF_RANGE"
     rc, _, err = run(capsys, "config", "get", "no_such_param")

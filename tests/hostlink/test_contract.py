@@ -232,31 +232,21 @@ def test_bad_crc_is_dropped_counted_and_resynchronised(arm: ArmClient) -> None:
     arm.ping()  # and the next good frame gets through
 
 
-def test_unknown_message_and_bad_length_are_counted(arm: ArmClient) -> None:
+def test_unknown_message_and_bad_length_are_nacked_and_counted(arm: ArmClient) -> None:
+    """A CRC-valid frame with an unknown id or a wrong length is addressable: NACKed and counted."""
     errors_before = link_errors(arm)
     seq = arm.next_seq()
-    assert arm.raw_request(raw_frame(arm, UNKNOWN_ID, seq, b"\x01\x02"), UNKNOWN_ID, seq, timeout_s=0.1) is None
+    answer = arm.raw_request(raw_frame(arm, UNKNOWN_ID, seq, b"\x01\x02"), UNKNOWN_ID, seq, timeout_s=0.1)
+    assert answer is not None and answer.name == "NACK"
+    assert answer.fields["error"] == SCHEMA.errors["UNKNOWN_MESSAGE"]
     ping = SCHEMA.message("PING")
     seq = arm.next_seq()
     long_ping = raw_frame(arm, ping.id, seq, b"\x01\x02\x03\x04\x05")  # one byte too many
-    assert arm.raw_request(long_ping, ping.id, seq, expect=("PONG",), timeout_s=0.1) is None
+    answer = arm.raw_request(long_ping, ping.id, seq, expect=("PONG",), timeout_s=0.1)
+    assert answer is not None and answer.name == "NACK"
+    assert answer.fields["error"] == SCHEMA.errors["BAD_LENGTH"]
     assert link_errors(arm) == errors_before + 2
     arm.ping()
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="PROTOCOL.md section 5 says a CRC-valid frame with an unknown id / wrong length is "
-    "answered NACK(UNKNOWN_MESSAGE / BAD_LENGTH); the firmware link layer drops them (reported)",
-)
-def test_nack_unknown_message_and_bad_length(arm: ArmClient) -> None:
-    seq = arm.next_seq()
-    answer = arm.raw_request(raw_frame(arm, UNKNOWN_ID, seq, b""), UNKNOWN_ID, seq, timeout_s=0.1)
-    assert answer is not None and answer.fields["error"] == SCHEMA.errors["UNKNOWN_MESSAGE"]
-    ping = SCHEMA.message("PING")
-    seq = arm.next_seq()
-    answer = arm.raw_request(raw_frame(arm, ping.id, seq, b"\x01"), ping.id, seq, timeout_s=0.1)
-    assert answer is not None and answer.fields["error"] == SCHEMA.errors["BAD_LENGTH"]
 
 
 def test_retry_with_same_frame_is_not_executed_twice(arm: ArmClient) -> None:

@@ -54,12 +54,14 @@ def test_ideal_servo_beats_the_paper_on_every_point(ideal) -> None:
 
 
 def test_snapping_measurement(ideal) -> None:
-    """The firmware rounds each joint to 1 us (no snapping yet): its output error equals plain
-    rounding; the host-side search shows what snapping along the redundancy would gain."""
+    """The firmware snaps the final pulses along the redundancy (param pulse_snap, default on):
+    its output beats plain per-joint 1 us rounding and comes near the best integer pulses a
+    host-side search finds."""
     snap = ideal.snapping
-    assert snap["output_mean_mm"] == pytest.approx(snap["rounding_mean_mm"], abs=0.01)
-    assert snap["best_snap_mean_mm"] < 0.7 * snap["rounding_mean_mm"]
-    assert snap["snapping"] is False  # flips when the firmware uses IkSolver.snap_pulses
+    assert snap["snapping"] is True
+    assert snap["output_mean_mm"] < 0.7 * snap["rounding_mean_mm"]
+    assert snap["output_mean_mm"] < snap["best_snap_mean_mm"] + 0.03
+    assert ideal.mean_error_mm == pytest.approx(snap["output_mean_mm"], abs=1e-3)
 
 
 @pytest.mark.parametrize("servo", ["SG90", "MG996R"])
