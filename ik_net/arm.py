@@ -10,6 +10,7 @@ import hashlib
 import json
 import tomllib
 from dataclasses import asdict, dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -85,9 +86,9 @@ class Arm:
     def reach_m(self) -> float:
         return float(sum(abs(j.a_m) + abs(j.d_m) for j in self.joints))
 
-    @property
+    @cached_property
     def hash(self) -> str:
-        """Short content hash of everything that defines the arm (not its file path)."""
+        """Short content hash of everything that defines the arm (not its file path); cached."""
         payload = [asdict(j) for j in self.joints]
         blob = json.dumps({"name": self.name, "joints": payload}, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]

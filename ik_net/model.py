@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -26,6 +27,7 @@ ACTIVATIONS = {
     "tanh": np.tanh,
     "relu": lambda x: np.maximum(x, 0.0),
 }
+PREDICT_BLOCK_ROWS = 4096
 MODELS_PACKAGE = "ik_net.models"
 DEFAULT_MODEL = "default"
 FORMAT_VERSION = 1
@@ -67,18 +69,45 @@ class IKModel:
     def normalise(self, p_m: np.ndarray) -> np.ndarray:
         return 2.0 * (p_m - self.in_min_m) / (self.in_max_m - self.in_min_m) - 1.0
 
+    @cached_property
+    def _fused_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(W^T contiguous, b) per layer with the input normalisation folded into layer 0.
+
+        u = s p + c with s = 2 / (in_max - in_min), c = -s in_min - 1, so
+        W0 u + b0 = (W0 s) p + (W0 c + b0). A contiguous W^T takes BLAS's fast path (a
+        transposed view is ~20x slower at N = 10,000). The model is immutable once built.
+        """
+        scale = 2.0 / (self.in_max_m - self.in_min_m)
+        offset = -scale * self.in_min_m - 1.0
+        layers = [(np.ascontiguousarray((self.weights[0] * scale).T), self.weights[0] @ offset + self.biases[0])]
+        layers += [(np.ascontiguousarray(w.T), b.copy()) for w, b in zip(self.weights[1:], self.biases[1:], strict=True)]
+        return layers
+
     def head_pre(self, p_m: np.ndarray) -> np.ndarray:
         """The output layer's pre-activation z, (N, 3) -> (N, dof)."""
         act = ACTIVATIONS[self.activation]
-        h = self.normalise(np.asarray(p_m, dtype=float))
-        for w, b in zip(self.weights[:-1], self.biases[:-1], strict=True):
-            h = act(h @ w.T + b)
-        return h @ self.weights[-1].T + self.biases[-1]
+        *hidden, (w_out_t, b_out) = self._fused_layers
+        h = np.asarray(p_m, dtype=float)
+        for w_t, b in hidden:
+            h = h @ w_t
+            h += b
+            h = act(h, out=h) if self.activation == "tanh" else act(h)
+        z = h @ w_out_t
+        z += b_out
+        return z
 
     def predict(self, p_m: np.ndarray) -> np.ndarray:
         """Joint angles in radians for tip targets in metres, (N, 3) -> (N, dof)."""
+        p_m = np.asarray(p_m, dtype=float)
+        if p_m.ndim == 2 and len(p_m) > PREDICT_BLOCK_ROWS:
+            # blocks that stay in cache: ~4x faster than one pass at N = 100,000
+            blocks = range(0, len(p_m), PREDICT_BLOCK_ROWS)
+            return np.concatenate([self.predict(p_m[i : i + PREDICT_BLOCK_ROWS]) for i in blocks])
         z = self.head_pre(p_m)
-        return self.lower_rad + (self.upper_rad - self.lower_rad) * 0.5 * (np.tanh(z) + 1.0)
+        np.tanh(z, out=z)
+        z *= 0.5 * (self.upper_rad - self.lower_rad)
+        z += 0.5 * (self.upper_rad + self.lower_rad)
+        return z
 
     def save(self, path: str | Path) -> Path:
         """Write PATH.json and PATH.npz; returns the .json path."""
