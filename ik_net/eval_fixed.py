@@ -16,7 +16,8 @@ import numpy as np
 from ik_net import cost_model
 from ik_net.arm import Arm
 from ik_net.engine_fixed import get_solver, solve, solve_firmware, targets_to_um
-from ik_net.evaluate import DEFAULT_EVAL_N, DEFAULT_EVAL_SEED, error_summary, paper_targets_m
+from ik_net.evaluate import DEFAULT_EVAL_N, DEFAULT_EVAL_SEED, error_summary
+from ik_net.paper import paper_targets_m
 
 CYCLE_BUDGET = 5000  # issue 4: one firmware solve, 50 us at 100 MHz
 CPU_HZ = 100_000_000

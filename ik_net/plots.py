@@ -16,8 +16,8 @@ import numpy as np
 
 from ik_net.arm import Arm
 from ik_net.data import held_out_targets
-from ik_net.evaluate import paper_errors_mm, paper_targets_m
 from ik_net.model import IKModel
+from ik_net.paper import paper_errors_mm, paper_targets_m
 
 FIGURES = ("workspace", "points", "errors")
 PLOT_SEED = 11

@@ -7,42 +7,12 @@ import numpy as np
 import pytest
 
 from ik_net.arm import Arm, load_arm
+from ik_net.paper import PAPER_DESIRED_CM, PAPER_JOINTS_DEG, PAPER_OBTAINED_CM
 
-# SPEC.md: the paper's 7 test points (cm), its ANN answers (Table 1, deg), and the points
-# those answers reach (Table 2 "obtained", cm). Stored here in mm.
-PAPER_DESIRED_MM = 10 * np.array(
-    [
-        [16.39, 1.722, 21.1],
-        [21.0, 5.0, 15.0],
-        [18.54, 8.25, 12.28],
-        [24.0, 16.5, 7.3],
-        [12.0, 9.0, 21.0],
-        [8.0, 4.0, 25.0],
-        [14.0, 11.0, 16.0],
-    ]
-)
-PAPER_ANN_DEG = np.array(
-    [
-        [5.847, 22.54, 15.157, 54.94],
-        [13.439, 4.959, 13.167, 59.95],
-        [23.68, 2.085, 3.724, 82.43],
-        [34.82, 0.656, 3.922, 28.86],
-        [36.81, 22.69, 15.31, 61.84],
-        [26.69, 39.88, 15.32, 57.07],
-        [38.24, 6.928, 13.94, 76.61],
-    ]
-)
-PAPER_OBTAINED_MM = 10 * np.array(
-    [
-        [16.42, 1.68, 21.16],
-        [21.10, 5.04, 14.96],
-        [18.57, 8.14, 12.44],
-        [23.92, 16.64, 7.04],
-        [12.08, 9.04, 21.08],
-        [8.05, 4.05, 24.98],
-        [13.97, 11.00, 15.91],
-    ]
-)
+# SPEC.md's paper tables (ik_net/paper.py), in mm.
+PAPER_DESIRED_MM = 10 * PAPER_DESIRED_CM
+PAPER_ANN_DEG = PAPER_JOINTS_DEG
+PAPER_OBTAINED_MM = 10 * PAPER_OBTAINED_CM
 # SPEC.md: on paper4dof-strict, points 3 and 7 (1-based) are this far from the nearest reachable point.
 STRICT_UNREACHABLE_MM = {3: 23.7, 7: 7.9}
 

@@ -184,7 +184,8 @@ def _load_checked_model(arm, path: str | None):
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from ik_net.evaluate import averaging_floor, evaluate, paper_errors_mm
+    from ik_net.evaluate import averaging_floor, evaluate
+    from ik_net.paper import paper_errors_mm
 
     arm = load_arm_or_fail(args.arm)
     if args.n < 1:

@@ -9,15 +9,12 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
+from ik_net.paper import PAPER_DESIRED_CM, PAPER_OBTAINED_CM
+
 # The paper's Table 2 (SPEC.md): desired and obtained tip, cm -> mm, for "closer than the paper".
-PAPER_TABLE2_MM = (
-    ((163.9, 17.22, 211.0), (164.2, 16.8, 211.6)),
-    ((210.0, 50.0, 150.0), (211.0, 50.4, 149.6)),
-    ((185.4, 82.5, 122.8), (185.7, 81.4, 124.4)),
-    ((240.0, 165.0, 73.0), (239.2, 166.4, 70.4)),
-    ((120.0, 90.0, 210.0), (120.8, 90.4, 210.8)),
-    ((80.0, 40.0, 250.0), (80.5, 40.5, 249.8)),
-    ((140.0, 110.0, 160.0), (139.7, 110.0, 159.1)),
+PAPER_TABLE2_MM = tuple(
+    (tuple(float(v) for v in 10 * d), tuple(float(v) for v in 10 * o))
+    for d, o in zip(PAPER_DESIRED_CM, PAPER_OBTAINED_CM, strict=True)
 )
 
 

@@ -10,7 +10,7 @@ from ik_net.data import held_out_targets
 from ik_net.engine_fixed import FixedPitchError
 from ik_net.engines import solve
 from ik_net.eval_fixed import cost_block, paper_points_firmware
-from ik_net.evaluate import paper_targets_m
+from ik_net.paper import paper_targets_m
 
 FRESH_SEED = 31337  # neither the training streams nor `armctl eval`'s default seed
 

@@ -13,11 +13,10 @@ from ik_net.evaluate import (
     error_summary,
     evaluate,
     held_out_metrics,
-    paper_errors_mm,
     paper_points,
-    paper_targets_m,
 )
 from ik_net.model import load_model
+from ik_net.paper import paper_errors_mm, paper_targets_m
 
 FRESH_SEED = 31337  # not the eval default (2024), not any training seed stream
 
