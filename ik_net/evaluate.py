@@ -108,6 +108,12 @@ def evaluate(
         res = solver(arm, targets, None, model_path=model_path)
         out[block] = error_summary(res.error_m, res.within_limits)
     out["paper_points"] = paper_points(arm, "ann", model_path)
+    if "firmware" in out:
+        from ik_net.eval_fixed import cost_block
+
+        # what one firmware solve costs on a Cortex-M4-class MCU, on the same targets
+        out["cost"] = cost_block(arm, targets, model_path)
+        out["paper_points_firmware"] = paper_points(arm, "firmware", model_path)
     return out
 
 

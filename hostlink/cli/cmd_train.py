@@ -210,25 +210,36 @@ def _print_eval(result: dict, model, paper_err_mm, n: int) -> None:
         f"model {model.hash}: {model.arm_name}, {'-'.join(map(str, [3, *model.hidden_sizes, len(model.lower_rad)]))} "
         f"{model.activation}, {model.n_params} params, trained {meta.get('method', '?')}/{meta.get('loss', '?')}"
     )
-    print("\nThe paper's 7 test points (cm), as its Table 2:")
-    print(f"{'#':>2}  {'desired x, y, z':>22}  {'obtained x, y, z':>22}  {'error mm':>8}  {'paper mm':>8}")
-    for k, row in enumerate(result["paper_points"]):
-        d = ", ".join(f"{v / 10:6.2f}" for v in row["desired_mm"])
-        r = ", ".join(f"{v / 10:6.2f}" for v in row["reached_mm"])
-        print(f"{k + 1:>2}  {d:>22}  {r:>22}  {row['error_mm']:8.3f}  {paper_err_mm[k]:8.3f}")
-    errs = [row["error_mm"] for row in result["paper_points"]]
-    print(f"    mean {sum(errs) / len(errs):.3f} mm, max {max(errs):.3f} mm "
-          f"(paper: {paper_err_mm.mean():.2f} mm mean, {paper_err_mm.max():.2f} mm max)")
+    _print_paper_points("float network", result["paper_points"], paper_err_mm)
+    if "paper_points_firmware" in result:
+        _print_paper_points("firmware engine (network + integer refinement)", result["paper_points_firmware"], paper_err_mm)
     print(f"\nHeld-out: {n} random reachable targets (float64 FK of the returned joints):")
     for block, m in result.items():
-        if block in ("paper_points", "averaging"):
+        if block in ("paper_points", "paper_points_firmware", "averaging", "cost"):
             continue
         print(f"  {block:8s} mean {m['mean_mm']:.3f} mm  p95 {m['p95_mm']:.3f}  p99 {m['p99_mm']:.3f}  "
               f"max {m['max_mm']:.3f} mm  within limits {100 * m['within_limits']:.2f} %")
+    if "cost" in result:
+        c = result["cost"]
+        print(f"\nFirmware cost per solve (Cortex-M4 estimate, docs/FIXED_POINT.md): mean {c['cycles_mean']:.0f} cycles "
+              f"(p99 {c['cycles_p99']:.0f}, max {c['cycles_max']}; {100 * c['within_budget']:.2f} % within {c['cycles_budget']}), "
+              f"{c['us_at_100mhz_mean']:.1f} us at 100 MHz; tables {c['flash_bytes']} B flash, stack {c['stack_bytes']} B")
     if "averaging" in result:
         a = result["averaging"]
         print(f"\nJoint-MSE averaging floor (ideal regressor on joint-uniform data): mean {a['mean_mm']:.2f} mm, "
               f"p99 {a['p99_mm']:.2f} mm, max {a['max_mm']:.2f} mm; joint spread {a['joint_spread_rms_deg']:.1f} deg RMS")
+
+
+def _print_paper_points(title: str, rows: list[dict], paper_err_mm) -> None:
+    print(f"\nThe paper's 7 test points (cm), as its Table 2, {title}:")
+    print(f"{'#':>2}  {'desired x, y, z':>22}  {'obtained x, y, z':>22}  {'error mm':>8}  {'paper mm':>8}")
+    for k, row in enumerate(rows):
+        d = ", ".join(f"{v / 10:6.2f}" for v in row["desired_mm"])
+        r = ", ".join(f"{v / 10:6.2f}" for v in row["reached_mm"])
+        print(f"{k + 1:>2}  {d:>22}  {r:>22}  {row['error_mm']:8.3f}  {paper_err_mm[k]:8.3f}")
+    errs = [row["error_mm"] for row in rows]
+    print(f"    mean {sum(errs) / len(errs):.3f} mm, max {max(errs):.3f} mm "
+          f"(paper: {paper_err_mm.mean():.2f} mm mean, {paper_err_mm.max():.2f} mm max)")
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

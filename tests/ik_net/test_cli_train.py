@@ -21,6 +21,16 @@ def test_eval_json_keys(capsys):
         assert set(row) == {"desired_mm", "reached_mm", "error_mm", "joints_deg"}
         assert len(row["desired_mm"]) == 3 and len(row["joints_deg"]) == 4
     assert out["float"]["within_limits"] == 1.0
+    # issue 4: fixed and firmware blocks with the same keys, and the cost block
+    for block in ("fixed", "firmware"):
+        assert set(out[block]) == set(out["float"])
+        assert out[block]["within_limits"] == 1.0
+    assert abs(out["fixed"]["mean_mm"] - out["float"]["mean_mm"]) <= 0.05
+    assert out["firmware"]["mean_mm"] <= 0.02 and out["firmware"]["max_mm"] <= 0.5
+    cost = out["cost"]
+    assert cost["cycles_mean"] <= 5000 and cost["flash_bytes"] <= 4096
+    assert {"multiplies", "macs", "table_lookups", "divides", "branches"} <= set(cost["ops_per_solve"])
+    assert all(row["error_mm"] < 0.05 for row in out["paper_points_firmware"])
 
 
 def test_eval_plain_prints_the_table(capsys):
