@@ -98,38 +98,47 @@ def test_dry_run_in_fault_has_no_pulses():
             assert s.pwm.outputs_us == (0, 0, 0, 0)
 
 
-def test_arm_with_a_joint_outside_its_limits_does_not_jump():
-    from hostlink.selftest.invariants import slew_limit_us
+def _answers(b: FuzzBoard) -> list:
+    from hostlink.protocol.framing import SerialDecoder
 
+    return SerialDecoder().feed(b.serial_read())
+
+
+def test_arm_with_a_joint_outside_its_range_is_refused_and_nothing_moves():
+    """A servo pushed 300 us past its calibrated end can be neither jumped in (slew limit) nor
+    driven out there (calibration): ARM answers NACK OUT_OF_RANGE naming the joint."""
     b = FuzzBoard(seed=1)
     b.sitl.plant.servos[0].pos_us = 2300.0  # joint 0 pushed beyond its upper limit (2000 us)
     b.step_ms(40)
+    b.serial_read()
     _cmd(b, "ARM", 1)
     b.step_ms(40)
+    nacks = [a for a in _answers(b) if a.name == "NACK"]
+    assert [(n.fields["error"], n.fields["detail"]) for n in nacks] == [(P.ERR_OUT_OF_RANGE, 0)]
+    assert b.fw.state == P.STATE_IDLE and not b.pwm.enabled
+    # pushed back inside its range, the same servo arms where it stands
+    b.sitl.plant.servos[0].pos_us = 1990.0
+    b.step_ms(40)
+    _cmd(b, "ARM", 2)
+    b.step_ms(40)
     assert b.fw.state == P.STATE_ARMED
-    first = b.pwm.outputs_us[0]
-    assert abs(first - 2300) <= slew_limit_us(b.fw.values, 0), first
+    assert abs(b.pwm.outputs_us[0] - 1990) <= 3
 
 
-def test_arm_outside_the_range_slews_in_and_then_holds_inside_the_calibration():
+def test_arm_just_outside_the_range_starts_on_the_calibrated_end_within_one_slew_step():
     from firmware_sim.firmware.app import config as C
     from hostlink.selftest.invariants import slew_limit_us
 
     b = FuzzBoard(seed=2)
     hi = max(b.fw.values[C.I_PULSE_LOWER + 2], b.fw.values[C.I_PULSE_UPPER + 2])
-    b.sitl.plant.servos[2].pos_us = float(hi + 250)  # elbow pushed 250 us past its end
+    limit = slew_limit_us(b.fw.values, 2)
+    b.sitl.plant.servos[2].pos_us = float(hi + limit - 5)  # elbow a little past its end
     b.step_ms(40)
     seen: list[int] = []
     b.on_frame = lambda out: seen.append(out[2])
     _cmd(b, "ARM", 1)
     b.step_ms(600)
-    limit = slew_limit_us(b.fw.values, 2)
-    steps = [abs(q - p) for p, q in zip(seen, seen[1:], strict=False)]
-    assert abs(seen[0] - (hi + 250)) <= limit, seen[:3]
-    assert max(steps) <= limit, (max(steps), limit)
-    # it walks in at the slew rate, never back out, and ends on the calibrated end
-    assert all(q <= p for p, q in zip(seen, seen[1:], strict=False)), seen
-    assert seen[-1] == hi and sum(1 for p in seen if p > hi) >= 250 // limit
+    assert seen and seen[0] == hi and max(seen) == hi  # never outside the calibration
     assert b.fw.state == P.STATE_ARMED and b.fw.fault_flags == 0  # no following-error trip
 
 

@@ -18,16 +18,7 @@ from hostlink.selftest.target import FuzzBoard
 SMALL = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-WALK_IN = pytest.mark.xfail(
-    strict=True, reason="by design (ARM starts at the measured pulse and walks a servo that "
-    "stands outside its calibrated range back in at the slew rate) the first frames after such an "
-    "ARM are outside the range; hostlink/selftest/invariants.py FrameChecker counts them as "
-    "pulse_outside_calibration until it allows a walk-in (never further out than the servo "
-    "stands, strictly closer each frame)")
-
-
-@pytest.mark.parametrize("cls", [pytest.param(c, marks=WALK_IN) if c == "extreme_fields" else c
-                                 for c in SERIAL_CLASSES + CAN_CLASSES])
+@pytest.mark.parametrize("cls", SERIAL_CLASSES + CAN_CLASSES)
 def test_each_class_keeps_the_invariants(cls):
     w = Worker(seed=11)
     for _ in range(40):

@@ -544,11 +544,16 @@ class Firmware:
             last = list(self.pulses_us) if self.frames_off == 0 else None
             self._read_feedback()
             self._track_measured()
-            # the first pulse is where the servo stands, even outside its calibrated range:
-            # the servo task then slews it toward the (clamped) setpoint at the slew rate
+            first = [last[j] if last is not None and last[j] else self.measured_pulse_us(j) for j in range(N_JOINTS)]
+            # A servo standing outside its calibrated range by more than one slew step (pushed
+            # by hand, or calibration narrowed while disarmed) can be neither jumped in (slew
+            # limit) nor driven out there (calibration limit): refuse, naming the joint.
             for j in range(N_JOINTS):
-                p = last[j] if last is not None and last[j] else self.measured_pulse_us(j)
-                p = clamp(p, P.PARAM_PULSE_AT_LOWER_US_MIN, P.PARAM_PULSE_AT_UPPER_US_MAX)
+                if first[j] < self.p_min[j] - self.slew_us[j] or first[j] > self.p_max[j] + self.slew_us[j]:
+                    return self._nack(P.ERR_OUT_OF_RANGE, j)
+            # within a slew step of the range: start on the nearest calibrated pulse
+            for j in range(N_JOINTS):
+                p = clamp(first[j], self.p_min[j], self.p_max[j])
                 self.pulses_us[j] = p
                 self.pin_mdeg[j] = self.angle_for(j, p)
                 self.hal.pwm.set_pulse_us(j, p)
