@@ -38,6 +38,9 @@ def register(sub: Any) -> None:
     p.add_argument("--no-plots", action="store_true", help="with --report: skip the PNGs")
     p.add_argument("--trim", action="store_true",
                    help="after each waypoint settles, correct the servos' dead band from ADC feedback (one small extra move)")
+    p.add_argument("--no-snap", action="store_true",
+                   help="set the firmware's pulse_snap param to 0: round each joint's pulse to 1 us on its own instead "
+                   "of choosing the pulses along the arm's redundancy that land the tip closest (to measure the gain)")
     p.add_argument("--realtime", action="store_true", help="pace simulated time to the wall clock (same results)")
     dev = p.add_argument_group("real device")
     sel = dev.add_mutually_exclusive_group()
@@ -108,7 +111,7 @@ def cmd_dryrun(args: argparse.Namespace) -> int:
         report = dryrun(
             mission, transport=args.transport, arm=args.arm, plant=args.plant, servo=args.servo, seed=args.seed,
             node=args.node, device_url=device, dry=args.dry, realtime=args.realtime, log=log,
-            key_file=args.key_file, progress=progress, trim=args.trim,
+            key_file=args.key_file, progress=progress, trim=args.trim, pulse_snap=not args.no_snap,
         )
     except DryRunError as exc:
         raise CliError(str(exc), exit_code=exc.exit_code) from exc

@@ -35,6 +35,7 @@ def dryrun(
     key_file: str | None = None,
     progress: Any = None,
     trim: bool = False,
+    pulse_snap: bool = True,
 ) -> DryRunReport:
     from ik_net.arm import ArmConfigError, load_arm
 
@@ -59,6 +60,8 @@ def dryrun(
         seed=seed if sim else None, dry_run=dry, lockstep=link.lockstep,
     )
     try:
+        if not pulse_snap:  # the firmware's flash param (RAM copy): plain 1 us rounding per joint
+            link.client.config_set("pulse_snap", 0)
         runner = MissionRunner(link.client, link.clock, arm_model, link.probe,
                                RunOptions(progress=progress, deadband_us=_deadband_us(servo) if sim else None, trim=trim))
         try:

@@ -192,3 +192,10 @@ def test_firmware_dry_run_mode_plans_without_moving(ideal) -> None:
     assert all(w.reached_plant_mm == home for w in r.waypoints)  # no PWM: the arm stays put
     # the plan is the firmware's pulses: the same as an ideal servo reaches
     assert [w.error_mm for w in r.waypoints] == pytest.approx([w.error_mm for w in ideal.waypoints], abs=1e-6)
+
+
+def test_no_snap_rounds_each_joint_and_loses_the_snapping_gain(ideal) -> None:
+    plain = dryrun(PAPER7, plant="kinematic", servo="ideal", pulse_snap=False)
+    assert plain.ok and plain.snapping["snapping"] is False
+    assert plain.mean_error_mm == pytest.approx(plain.snapping["rounding_mean_mm"], abs=1e-3)
+    assert ideal.mean_error_mm < 0.7 * plain.mean_error_mm
