@@ -63,9 +63,11 @@ def test_shipped_model_beats_the_paper_on_every_test_point(arm):
 
 def test_evaluate_has_the_issue_keys(arm):
     out = evaluate(arm, None, n=300, seed=1)
-    assert set(out) <= {*EVAL_BLOCKS, "paper_points"} and {"float", "paper_points"} <= set(out)
-    assert set(out["float"]) == {"mean_mm", "p95_mm", "p99_mm", "max_mm", "within_limits"}
-    assert all(set(r) == {"desired_mm", "reached_mm", "error_mm", "joints_deg"} for r in out["paper_points"])
+    assert set(out) == {*EVAL_BLOCKS, "paper_points", "paper_points_firmware", "cost"}
+    for block in EVAL_BLOCKS:
+        assert set(out[block]) == {"mean_mm", "p95_mm", "p99_mm", "max_mm", "within_limits"}
+    for points in ("paper_points", "paper_points_firmware"):
+        assert all(set(r) == {"desired_mm", "reached_mm", "error_mm", "joints_deg"} for r in out[points])
 
 
 def test_error_summary_quantiles():
