@@ -333,13 +333,13 @@ class VecSolver:
         return np.minimum(np.maximum(q4, self.g.lower_mdeg[3]), self.g.upper_mdeg[3])
 
     # -- the solve (solver.IkSolver.solve) ---------------------------------------------------
-    def solve(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 8192):
+    def solve(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 16384):
         """(N, 3) int targets (um) -> status (N,), joints (N, 4) mdeg, reached (N, 3) um,
         cycles (N,). Inputs must be integers within int64 range. The refinement runs in
         chunks of ``chunk`` targets (numpy is fastest when its temporaries stay in cache)."""
         return self.solve_detail(targets_um, pitch_mdeg, chunk)[:4]
 
-    def solve_detail(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 8192):
+    def solve_detail(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 16384):
         """As solve, plus the path each solve took: (status, joints, reached, cycles, steps,
         solves, projected), for the cost model.
 

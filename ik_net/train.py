@@ -56,7 +56,7 @@ class TrainConfig:
     sampling: str = "mixed"  # joint | workspace | mixed (see ik_net.data)
     posture_weight: float = 1e-3
     time_limit_s: float | None = None
-    threads: int = 2  # torch CPU threads; fixed, so a seed gives the same weights
+    threads: int = 1  # torch CPU threads; fixed, so a seed gives the same weights (1: 2 spin on a busy 2-core box)
     # Levenberg-Marquardt (MATLAB trainlm defaults)
     lm_batch: int = 4_000  # points per LM epoch (a fresh random subset when n_train is larger)
     mu: float = 1e-3

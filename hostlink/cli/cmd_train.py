@@ -56,7 +56,7 @@ HELP_DEFAULTS = {
     "warmup_epochs": 0,
     "lr": 0.003,
     "adam_batch": 256,
-    "threads": 2,
+    "threads": 1,
     "lbfgs_steps": 0,
 }
 
