@@ -36,9 +36,7 @@ def link(request):
 @pytest.fixture
 def arm(link):
     """The shared client, with the firmware brought back to IDLE, no fault, no key."""
-    b, c = link
-    if b.is_can:
-        _require_can_replies(c)
+    _, c = link
     if c.signing:
         c.set_key(bytes(32))
     st = c.status()
@@ -55,19 +53,6 @@ def arm(link):
         c.config_set("telemetry_hz", 50)
     assert c.status().state == "IDLE"
     return c
-
-
-def _require_can_replies(c: ArmClient) -> None:
-    """Segmented replies (STATUS is 8 CAN frames) need the firmware to queue more frames than
-    its controller has TX mailboxes (3); until it does, every test that reads STATUS cannot
-    pass over CAN. Marked as an expected failure, loudly, and it runs for real once fixed."""
-    from hostlink.errors import ArmTimeoutError
-
-    try:
-        c.request("GET_STATUS", expect=("STATUS",), retries=0)
-    except ArmTimeoutError:
-        c.ping()  # single-frame traffic works: the link itself is fine
-        pytest.xfail("firmware CAN link drops segmented replies beyond its 3 TX mailboxes (reported)")
 
 
 def raw_serial(msg_id: int, seq: int, node: int, payload: bytes, crc_ok: bool = True) -> bytes:
