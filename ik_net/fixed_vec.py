@@ -182,7 +182,7 @@ class VecSolver:
         self._cos_full = cos_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
 
     # -- network (nn.network_mdeg) -----------------------------------------------------------
-    def network_mdeg(self, target_um: np.ndarray, block: int = 2048) -> np.ndarray:
+    def network_mdeg(self, target_um: np.ndarray, block: int = 4096) -> np.ndarray:
         """nn.network_mdeg over (N, 3) targets, in blocks (the (block, width) temporaries
         then stay small enough for the allocator's heap and the cache: 2x faster)."""
         if len(target_um) > block:
@@ -195,8 +195,12 @@ class VecSolver:
             # == (acc + 2^(s-1)) >> s; then sat32 and the tanh clamp in one clip
             # (the table offset is folded into the bias: index = pre + 8.0 in Q12; clipping
             # before the float -> int truncation equals floor-then-clip for integer bounds)
-            v = (x @ self.w[k] + self._bias_half[k]) * self._scale[k]
-            x = self._tanh_full_f[np.clip(v, 0, 2 * self._tanh_off).astype(np.intp)]
+            v = x @ self.w[k]
+            v += self._bias_half[k]
+            v *= self._scale[k]
+            # |v| < 2^47, so the int conversion is exact enough to index; for the integer
+            # bounds 0 and 2 * off, truncate-then-clip (np.take) equals floor-then-clip
+            x = np.take(self._tanh_full_f, v.astype(np.intp), mode="clip")
         x = x.astype(I64)
         lo = np.asarray(t.OUT_LOWER_MDEG, dtype=I64)
         rng = np.asarray(t.OUT_RANGE_MDEG, dtype=I64)
