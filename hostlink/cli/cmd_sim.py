@@ -19,6 +19,7 @@ import sys
 from typing import Any
 
 from hostlink.cli.common import CliError, add_arm_option
+from hostlink.protocol.schema import MAX_NODE_ID
 
 
 def _parse_nodes(text: str) -> tuple[int, ...]:
@@ -26,8 +27,8 @@ def _parse_nodes(text: str) -> tuple[int, ...]:
         nodes = tuple(int(n) for n in text.split(",") if n.strip())
     except ValueError:
         raise CliError(f"--nodes takes a comma-separated list of node ids, not {text!r}") from None
-    if not nodes or any(not 1 <= n <= 63 for n in nodes) or len(set(nodes)) != len(nodes):
-        raise CliError(f"--nodes: distinct node ids 1..63 expected, not {text!r}")
+    if not nodes or any(not 1 <= n <= MAX_NODE_ID for n in nodes) or len(set(nodes)) != len(nodes):
+        raise CliError(f"--nodes: distinct node ids 1..{MAX_NODE_ID} expected, not {text!r}")
     return nodes
 
 

@@ -132,7 +132,9 @@ class Lockstep:
 
         self._hb_seq = (self._hb_seq + 1) & 0xFF
         uptime_ms = ((self.sim.now_us - self._t0_us) // 1000) & 0xFFFF_FFFF
-        packet = Packet("HEARTBEAT", self._hb_seq, self.node, {"state": 0, "fault_flags": 0, "uptime_ms": uptime_ms})
+        # to node 0, as ArmClient does: on CAN the host's heartbeat id (0x000) stays apart from
+        # the firmware's own (node << 5)
+        packet = Packet("HEARTBEAT", self._hb_seq, 0, {"state": 0, "fault_flags": 0, "uptime_ms": uptime_ms})
         if self.can:
             from hostlink.protocol.can_mapping import encode_can
 

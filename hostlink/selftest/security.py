@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from firmware_sim.generated import protocol_defs as P
-from hostlink.errors import ArmNack
 from hostlink.protocol.framing import SerialDecoder, encode_serial
 from hostlink.protocol.packet import Packet
 from hostlink.protocol.signing import Signer
@@ -133,7 +132,3 @@ def key_leaks(key: bytes, texts: list[str | bytes]) -> list[int]:
         if any(n in data for n in needles_b):
             out.append(i)
     return out
-
-
-def nack_text(err: ArmNack) -> str:
-    return str(err)

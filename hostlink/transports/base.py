@@ -215,7 +215,7 @@ class StreamTransport(Transport):
         if self._capture:
             self._capture.record("RX", data)
         packets = list(self._decoder.feed(data))
-        self.stats.decode_errors = _error_count(self._decoder)
+        self.stats.decode_errors = self._decoder.error_total
         return packets
 
     def _close(self) -> None:
@@ -274,7 +274,7 @@ class FrameTransport(Transport):
         self.stats.rx_bytes += len(data)
         # segment timeouts run on the link's clock (simulated for sim:)
         packet = self._decoder.feed(arbitration_id, bytes(data), now=self.now())
-        self.stats.decode_errors = _error_count(self._decoder)
+        self.stats.decode_errors = self._decoder.error_total
         return [] if packet is None else [packet]
 
     @abstractmethod
@@ -282,16 +282,3 @@ class FrameTransport(Transport):
 
     @abstractmethod
     def _recv_frame(self, timeout_s: float) -> tuple[int, bytes] | None: ...
-
-
-def _error_count(decoder: Any) -> int:
-    """The decoder's error count, whether it keeps an int or a per-kind mapping."""
-    errors = getattr(decoder, "errors", 0)
-    if isinstance(errors, int):
-        return errors
-    if isinstance(errors, dict):
-        return int(sum(errors.values()))
-    try:
-        return len(errors)
-    except TypeError:
-        return 0

@@ -212,12 +212,10 @@ def open_sim(
 ) -> SimSerialTransport | SimCanTransport:
     """Build a simulated MCU (or a bus of them) and the link to it."""
     common = dict(arm=arm, plant=plant, servo=servo, seed=seed, dry_run=dry_run, **sitl_kwargs)
+    from hostlink.simserve.base import make_sim
+
     if nodes and len(nodes) > 1 or link == "can":
-        from firmware_sim.sitl import SitlBus
-
         node_ids = tuple(nodes) if nodes else (node or 1,)
-        return SimCanTransport(SitlBus(node_ids=node_ids, **common), log_path=log, url=url)
-    from firmware_sim.sitl import Sitl
-
+        return SimCanTransport(make_sim(nodes=node_ids, can=True, **common), log_path=log, url=url)
     node_id = node or (nodes[0] if nodes else 1)
-    return SimSerialTransport(Sitl(node_id=node_id, **common), capture_path=log, url=url)
+    return SimSerialTransport(make_sim(nodes=(node_id,), **common), capture_path=log, url=url)

@@ -9,9 +9,11 @@ import math
 
 import pytest
 
+from firmware_sim.plant.presets import load_preset
 from hostlink.cli.main import main
 from hostlink.dryrun.run import dryrun
 from hostlink.mission import load_mission, parse_mission
+from ik_net.arm import load_arm
 
 PAPER7 = load_mission("paper7")
 
@@ -145,7 +147,7 @@ def test_unreachable_waypoint_stops_cleanly_with_nearest_point() -> None:
     far = r.waypoints[1]
     assert "UNREACHABLE" in far.faults and far.nearest_mm is not None
     exact = math.dist(far.exact_nearest_mm, far.desired_mm)
-    assert math.hypot(far.exact_nearest_mm[0], far.exact_nearest_mm[2]) == pytest.approx(310.0, abs=0.1)  # full reach
+    assert math.hypot(far.exact_nearest_mm[0], far.exact_nearest_mm[2]) == pytest.approx(load_arm("paper4dof").reach_m * 1e3, abs=0.1)  # full reach
     # the firmware's nearest point is a reachable point, so no closer than the exact one
     assert math.dist(far.nearest_mm, far.desired_mm) >= exact - 1e-3
     assert r.stopped and "far" in r.stop_reason and "nearest" in r.stop_reason
@@ -173,7 +175,7 @@ def test_report_dir_has_json_traffic_log_and_pngs(tmp_path, capsys) -> None:
     rows = read_capture(tmp_path / "traffic.log")
     assert {d for _, d, _ in rows} == {"TX", "RX"} and len(rows) > 100
     d = json.loads((tmp_path / "report.json").read_text())
-    assert d["budget"]["model"]["deadband_us"] == 5.0
+    assert d["budget"]["model"]["deadband_us"] == load_preset("MG996R").deadband_us
 
 
 def test_bad_mission_fails_before_anything_moves(tmp_path, capsys) -> None:

@@ -135,8 +135,6 @@ def _start_sim(tmp_path: Path):
         proc.kill()
         proc.wait()
         err = (tmp_path / "sim.stderr").read_text()
-        if "ModuleNotFoundError" in err or "ImportError" in err or "invalid choice" in err:
-            pytest.skip(f"`armctl sim --serial pty` is not built yet: {err.strip()[-200:]}")
         raise AssertionError(f"armctl sim printed {line!r}; stderr: {err[-500:]}")
     return proc, path
 

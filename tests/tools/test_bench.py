@@ -104,7 +104,8 @@ def test_every_requested_engine_is_measured_or_skipped_with_a_reason(ik_run: dic
     assert statuses and set(statuses.values()) <= {"PASS", "MISS", "SKIP"}
     ann = next(g for g in ik_run["goals"] if g["key"] == "ik.ann_numpy.batch_targets_per_s")
     assert ann["measured"] == fig["ik.ann_numpy.batch_targets_per_s"]
-    assert ann["ratio"] == pytest.approx(ann["measured"] / 2_000_000)
+    assert ann["ratio"] == pytest.approx(ann["measured"] / ann["threshold"])
+    assert ann["status"] == ("PASS" if ann["measured"] >= ann["threshold"] else "MISS")
 
 
 def test_missing_libraries_are_reported_as_skipped() -> None:
