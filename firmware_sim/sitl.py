@@ -214,8 +214,7 @@ class Sitl:
             return
         if self._overrides_pending:
             self._apply_overrides()
-        wd = self.watchdog
-        if wd.timeout_us and t - wd._last_kick_us > wd.timeout_us:
+        if self.watchdog.expired():
             self.reset_mcu(by_watchdog=True)
 
     # ------------------------------------------------------------------ host side

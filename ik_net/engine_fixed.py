@@ -23,7 +23,6 @@ from ik_net.arm import Arm
 from ik_net.ik_result import IKResult, as_targets, make_result
 from ik_net.model import IKModel, check_model_arm
 
-FIXED_REACH_TOL_M = 2e-3  # network only: as ann (ik_net.engine_ann.ANN_REACH_TOL_M)
 MDEG_PER_RAD = 180_000.0 / math.pi
 
 
@@ -88,7 +87,7 @@ def solve(
     solver = get_solver(arm, model_path, model)
     lim = solver.t.TARGET_LIMIT_UM
     q = solver.network_mdeg(np.clip(targets_to_um(targets), -lim, lim))
-    return make_result(arm, "fixed", targets, mdeg_to_rad(q), None, tol_m=FIXED_REACH_TOL_M)
+    return make_result(arm, "fixed", targets, mdeg_to_rad(q), None)
 
 
 def solve_firmware_ints(

@@ -472,25 +472,3 @@ class VecSolver:
         d = isqrt_vec(d2[far])[:, None]
         goal[far] = div_trunc(v[far] * r, d) + np.array([0, 0, g.d1_um], dtype=I64)
         return goal, far
-
-
-_SOLVERS: dict[str, VecSolver] = {}
-
-
-def shipped_solver(arm_name: str = "paper4dof") -> VecSolver:
-    """A VecSolver over the checked-in generated tables of a shipped arm (cached)."""
-    if arm_name not in _SOLVERS:
-        import importlib
-
-        suffix = arm_name.replace("-", "_")
-        tables = importlib.import_module(f"firmware_sim.generated.ik_tables_{suffix}")
-        arm = importlib.import_module(f"firmware_sim.generated.arm_{suffix}")
-        _SOLVERS[arm_name] = VecSolver(tables, arm)
-    return _SOLVERS[arm_name]
-
-
-def solve_firmware_um(targets_um: np.ndarray, arm_name: str = "paper4dof", pitch_mdeg: np.ndarray | None = None):
-    """The firmware solve of (N, 3) integer targets (um) with the shipped tables.
-    Returns (joints_mdeg (N, 4), status (N,), reached_um (N, 3), cycles (N,))."""
-    status, q, reached, cycles = shipped_solver(arm_name).solve(targets_um, pitch_mdeg)
-    return q, status, reached, cycles

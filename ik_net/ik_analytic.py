@@ -25,6 +25,7 @@ limit-aware DLS (ik_net.ik_dls), the closest kept; ``reachable`` is then False.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -178,20 +179,26 @@ def _search_pitch(geo: Geometry, u, v, off_plane, elbow) -> np.ndarray:
     return (a + b) / 2
 
 
+@lru_cache(maxsize=8)
+def _joint_grid(arm: Arm) -> tuple[np.ndarray, np.ndarray]:
+    """A joint-space grid over the limits and its tips: a property of the arm, built once."""
+    axes = [np.linspace(lo, hi, NEAREST_GRID) for lo, hi in zip(arm.lower_rad, arm.upper_rad, strict=True)]
+    grid_q = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, arm.dof)
+    return grid_q, arm.fk(grid_q)
+
+
 def _nearest(arm: Arm, targets: np.ndarray, pitch: np.ndarray | None, q_best: np.ndarray) -> np.ndarray:
     """Nearest in-limit configuration for targets with no exact solution: seeds from the
     analytic candidate and the closest points of a joint-space grid, polished by DLS."""
-    axes = [np.linspace(lo, hi, NEAREST_GRID) for lo, hi in zip(arm.lower_rad, arm.upper_rad, strict=True)]
-    grid_q = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, arm.dof)
-    grid_p = arm.fk(grid_q)
-    seeds = [q_best]
+    grid_q, grid_p = _joint_grid(arm)
+    seeds = []
     for start in range(0, len(targets), 256):  # bounded memory: 256 x 6561 distances
         part = targets[start : start + 256]
         d2 = np.sum((part[:, None, :] - grid_p[None, :, :]) ** 2, axis=-1)
         near = np.argsort(d2, axis=1)[:, :NEAREST_SEEDS]
         seeds.append(grid_q[near].reshape(-1, arm.dof))
     n = len(targets)
-    grid_seeds = np.concatenate(seeds[1:]).reshape(n, NEAREST_SEEDS, arm.dof)
+    grid_seeds = np.concatenate(seeds).reshape(n, NEAREST_SEEDS, arm.dof)
     all_seeds = np.concatenate([q_best[:, None, :], grid_seeds], axis=1).reshape(-1, arm.dof)
     idx = np.repeat(np.arange(n), NEAREST_SEEDS + 1)
     q, res = ik_dls.run(arm, targets[idx], None if pitch is None else pitch[idx], all_seeds, max_iter=100)

@@ -116,9 +116,5 @@ class KinematicPlant:
         g = self.geometry
         return tuple(g.joint_rad_from_us(j, s.pos_us) for j, s in enumerate(self.servos))
 
-    @property
-    def horn_us(self) -> tuple[float, ...]:
-        return tuple(s.pos_us for s in self.servos)
-
     def tip_m(self) -> tuple[float, float, float]:
         return self.geometry.fk_m(self.joint_rad)

@@ -245,11 +245,6 @@ class PhysicsPlant:
         a, b, c = self._plane_angles()
         return (self.yaw, a, b, c)
 
-    @property
-    def horn_us(self) -> tuple[float, ...]:
-        g = self.geometry
-        return tuple(g.us_from_joint_rad(j, q) for j, q in enumerate(self.joint_rad))
-
     def tip_m(self) -> tuple[float, float, float]:
         return self.geometry.fk_m(self.joint_rad)
 

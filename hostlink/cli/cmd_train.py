@@ -103,6 +103,8 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
 
 
 def _register_eval(sub: argparse._SubParsersAction) -> None:
+    from ik_net.evaluate import DEFAULT_EVAL_N, DEFAULT_EVAL_SEED  # numpy only, no torch
+
     p = sub.add_parser(
         "eval",
         help="tip error of a model on held-out targets and the paper's 7 points",
@@ -110,8 +112,8 @@ def _register_eval(sub: argparse._SubParsersAction) -> None:
     )
     add_arm_option(p)
     p.add_argument("--model", default=None, metavar="PATH", help="model .json (default: the shipped model)")
-    p.add_argument("--n", type=int, default=10_000, help="held-out random reachable targets (default: 10000)")
-    p.add_argument("--seed", type=int, default=2024, help="seed of the held-out set (default: 2024)")
+    p.add_argument("--n", type=int, default=DEFAULT_EVAL_N, help=f"held-out random reachable targets (default: {DEFAULT_EVAL_N})")
+    p.add_argument("--seed", type=int, default=DEFAULT_EVAL_SEED, help=f"seed of the held-out set (default: {DEFAULT_EVAL_SEED})")
     p.add_argument("--averaging", action="store_true",
                    help="also measure the joint-MSE recipe's averaging floor (adds an 'averaging' block)")
     add_json_option(p)

@@ -56,7 +56,7 @@ def test_snapping_beats_per_joint_rounding_on_paper7():
     assert mean_on < 0.8 * mean_off, (mean_on, mean_off)
     assert max(on) <= max(off) + 0.01
     assert fw.snaps == 7 and fw.fault_flags == 0
-    assert fw.values[C.I_PULSE_SNAP] == 1 and C.factory_defaults(fw.arm, 1)[C.I_PULSE_SNAP] == 1
+    assert C.factory_defaults(fw.arm, 1)[C.I_PULSE_SNAP] == 1  # on by default
 
 
 def test_a_move_with_pitch_and_a_joint_move_are_not_snapped():

@@ -264,10 +264,10 @@ def test_can_bus_off_is_a_fault_and_recovers():
     host.ok("RESET_FAULT")
     assert host.status()["fault_flags"] == 0
     assert sim.can.error_state() == 0
-    before = len([f for f in sim.can_host_recv() if f[0] & 0x1F == P.MSG_HEARTBEAT])
+    sim.can_host_recv()  # drain what queued during recovery
     host.run(300)
     after = len([f for f in sim.can_host_recv() if f[0] & 0x1F == P.MSG_HEARTBEAT])
-    assert before >= 0 and after == 3  # heartbeats flow again after recovery
+    assert after == 3  # heartbeats flow again after recovery
 
 
 def test_can_error_frames_raise_tec_to_bus_off():

@@ -156,4 +156,5 @@ def test_sitl_bus_nodes_share_a_clock_and_answer_by_node():
     # every node heartbeats on CAN every 100 ms
     senders = {arb >> 5 for arb, _ in frames if arb & 0x1F == P.MSG_HEARTBEAT}
     assert senders == {1, 2, 3}
-    assert all(n.now_us == bus.now_us for n in bus.nodes.values())
+    assert bus.now_us == 300_000
+    assert [n.firmware.now_ms for n in bus.nodes.values()] == [300, 300, 300]  # every MCU ticked

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from firmware_sim.generated import ik_tables_paper4dof
 from ik_net.arm import load_arm
 from ik_net.data import held_out_targets
 from ik_net.engine_fixed import FixedPitchError
@@ -87,7 +88,8 @@ def test_cost_within_budget(arm, held_out):
     assert cost["within_budget"] > 0.95
     assert cost["flash_bytes"] <= 4096
     ops = cost["ops_per_solve"]
-    assert ops["macs"] == 370  # 3*10 + 3*10*10 + 10*4
+    sizes = list(ik_tables_paper4dof.LAYER_SIZES)
+    assert ops["macs"] == sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))  # one per weight
     assert ops["table_lookups"] > 44 and ops["divides"] > 0 and ops["branches"] > 0
     assert cost["static_ram_bytes"] == 0 and 0 < cost["stack_bytes"] < 1024
 

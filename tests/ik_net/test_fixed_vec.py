@@ -90,9 +90,3 @@ def test_network_and_fk_equal_pure_python(vec, py):
     assert net.tolist() == [py.network_mdeg(tuple(map(int, t))) for t in tg]
     q = np.random.default_rng(4).integers(-20_000, 100_000, (200, 4))
     assert vec.fk_um(q).tolist() == [list(py.fk_um(tuple(map(int, j)))) for j in q]
-
-
-def test_module_level_entry_for_the_bench():
-    tg = sample_targets()[:20]
-    q, status, reached, cycles = fixed_vec.solve_firmware_um(tg)
-    assert q.shape == (20, 4) and status.shape == (20,) and reached.shape == (20, 3) and q.dtype == np.int64

@@ -14,13 +14,6 @@ _INT_CODES = {
 }
 
 
-def _field_size(code: str) -> int:
-    t = _INT_CODES.get(code)
-    if t is not None:
-        return t[0]
-    return int(code[:-1])  # "Ns": N raw bytes
-
-
 def layout(msg_id: int) -> tuple | None:
     if msg_id < 0 or msg_id > P.MAX_MSG_ID:
         return None
