@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -108,21 +109,29 @@ class HeadNode:
     def __init__(self, cpus: int = 2) -> None:
         self.port = _free_port()
         ray_bin = Path(sys.executable).with_name("ray")
+        self.log = tempfile.TemporaryFile()  # the head's output, shown if it never comes up
         self.proc = subprocess.Popen(
             [str(ray_bin), "start", "--head", "--block", f"--num-cpus={cpus}", f"--port={self.port}",
              "--include-dashboard=false", "--disable-usage-stats"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+            stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
         self.address = f"127.0.0.1:{self.port}"
 
-    def wait_up(self, timeout_s: float = 40.0) -> None:
+    def wait_up(self, timeout_s: float = 120.0) -> None:
+        """A first start on a fresh, loaded machine has taken over 40 s here."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"ray head exited with {self.proc.returncode}: {self._output()}")
             try:
                 with socket.create_connection(("127.0.0.1", self.port), timeout=0.5):
                     return
             except OSError:
                 time.sleep(0.3)
-        raise TimeoutError("ray head did not come up")
+        raise TimeoutError(f"ray head did not come up in {timeout_s:.0f} s: {self._output()}")
+
+    def _output(self) -> str:
+        self.log.seek(0)
+        return self.log.read()[-2000:].decode(errors="replace")
 
     def stop(self) -> None:
         for sig, wait_s in ((signal.SIGTERM, 3.0), (signal.SIGKILL, 10.0)):
@@ -139,7 +148,7 @@ class HeadNode:
 
 
 @pytest.mark.skipif(not HAVE_RAY, reason="ray is not installed (pip install 'armsim[cluster]')")
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(300)
 def test_same_results_in_process_local_ray_and_cluster():
     from armctl.montecarlo.campaign import run_campaign
     from armctl.montecarlo.tolerances import parse_tolerances
