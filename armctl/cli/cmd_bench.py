@@ -2,7 +2,8 @@
 
 Sections (``--only``): ``ik`` (every IK engine and the third-party libraries, armctl/bench/ik.py),
 ``firmware`` (estimated Cortex-M4 cycles per solve and per control tick), ``sim`` (simulated
-seconds per wall second, armctl/bench/sim.py), ``link`` (ping and command rates over pty and
+seconds per wall second, armctl/bench/sim.py), ``dryrun`` (whole shipped missions through
+``armctl dryrun``, armctl/bench/dryrun.py), ``link`` (ping and command rates over pty and
 virtual CAN, armctl/bench/link.py), ``train`` (time to reach the shipped model's accuracy).
 
 Each figure is a median over ``--repeats`` with its min..max spread; ``--json`` prints one key
@@ -31,7 +32,8 @@ from armctl.cli.common import (
 from firmware_sim.board import BOARD
 from ik_net.cost_model import REFERENCE_CPU_HZ
 
-SECTIONS = ("ik", "firmware", "sim", "link", "train")
+SECTIONS = ("ik", "firmware", "sim", "dryrun", "link", "train")
+DRYRUN_MIN_REALTIME_X = 200.0  # issue 18: armctl dryrun paper7, kinematic plant
 TRAIN_BUDGET_S = 600.0  # issue 3: the default model trains in under 10 minutes here
 # Issue 4's reference core (5,000 cycles = 50 us at 100 MHz): the keys that name it; the
 # modelled board's own clock is BOARD.cpu_hz (firmware_sim/board.py)
@@ -219,6 +221,29 @@ def run_sim(res, ctx: dict) -> None:
         res.notes[f"sim.{plant}"] = f"servo {rows[0].get('servo')}, IK moves {'on' if rows[0].get('ik') else 'off'}"
 
 
+def run_dryrun(res, ctx: dict) -> None:
+    """armctl/bench/dryrun.py: shipped missions through the whole dry run, R timed runs each."""
+    from armctl.bench.common import Stat, fmt_stat
+    from armctl.bench.dryrun import run_dryrun_bench
+
+    rows = []
+    for runs in run_dryrun_bench(ctx["quick"], ctx["repeats"], ctx["args"].arm):
+        first = runs[0]
+        key = f"dryrun.{first.mission}.{first.transport}"
+        res.put(f"{key}.realtime_x", Stat.of([r.realtime_x for r in runs]))
+        res.put(f"{key}.run_realtime_x", Stat.of([r.run_realtime_x for r in runs]))
+        res.put(f"{key}.wall_s", Stat.of([r.wall_s for r in runs]))
+        res.put(f"{key}.sim_s", first.sim_s)
+        res.put(f"{key}.reached_n", first.reached)
+        res.put(f"{key}.waypoints_n", first.waypoints)
+        rows.append([first.mission, first.transport, f"{first.sim_s:.2f}", fmt_stat(res, f"{key}.wall_s"),
+                     fmt_stat(res, f"{key}.realtime_x"), fmt_stat(res, f"{key}.run_realtime_x"),
+                     f"{first.reached}/{first.waypoints}"])
+    res.tables.append((f"Dry run: shipped missions, kinematic plant, ideal servos ({ctx['repeats']} runs each)",
+                       ["mission", "transport", "simulated s", "wall s (whole call)", "x real time",
+                        "x real time (runner only)", "reached"], rows))
+
+
 def _import_external(module: str):
     import importlib
 
@@ -374,7 +399,8 @@ def _tiny_train(arm, res) -> None:
     res.notes["train.tiny"] = "LM, fk loss, 10-10-10-10, 600 joint-uniform points, 6 epochs, 1 torch thread (shows the error falling)"
 
 
-SECTION_RUNNERS = {"ik": run_ik, "firmware": run_firmware, "sim": run_sim, "link": run_link, "train": run_train}
+SECTION_RUNNERS = {"ik": run_ik, "firmware": run_firmware, "sim": run_sim, "dryrun": run_dryrun,
+                   "link": run_link, "train": run_train}
 
 
 # -- goals ---------------------------------------------------------------------------------------
@@ -426,6 +452,12 @@ def evaluate_goals(res, sections: list[str]) -> None:
             goals.append(Goal(f"simulator, {plant} plant, 4 servos, 1 kHz, telemetry on: x real time", k,
                               res.get(k), floor, extra_ok=not res.get(f"sim.{plant}.exceptions_n"),
                               note=f"{_us(res.get(f'sim.{plant}.tick_us'))} us wall per tick" if res.get(k) else ""))
+    if "dryrun" in sections:
+        k = "dryrun.paper7.serial.realtime_x"
+        goals.append(Goal("armctl dryrun paper7, kinematic plant, end to end: x real time (issue 18)", k,
+                          res.get(k), DRYRUN_MIN_REALTIME_X,
+                          extra_ok=res.get("dryrun.paper7.serial.reached_n") == res.get("dryrun.paper7.serial.waypoints_n"),
+                          note=f"runner only {_x(res.get('dryrun.paper7.serial.run_realtime_x'))}"))
     if "train" in sections and (res.get("train.to_default_accuracy_s") or res.get("train.full.gave_up_after_s")):
         reached = res.get("train.to_default_accuracy_s")
         gave_up = res.get("train.full.gave_up_after_s")
@@ -435,6 +467,10 @@ def evaluate_goals(res, sections: list[str]) -> None:
                           note=f"{_mm(res.get('train.default_model.val_mean_mm'))} mm"
                                + ("" if reached else f"; not reached, gave up after {gave_up:.0f} s")))
     res.goals.extend(goals)
+
+
+def _x(v: float | None) -> str:
+    return "-" if v is None else f"{v:.0f}x"
 
 
 def _mm(v: float | None) -> str:

@@ -49,7 +49,7 @@ def run_bench(*args: str, blocked: str = "") -> tuple[int, dict | None, str]:
 @pytest.fixture(scope="module")
 def ik_run() -> dict:
     code, data, err = run_bench(
-        "--quick", "--json", "--only", "ik,firmware,sim", "--n", "30", "--repeats", "1", "--engines", FAST_ENGINES,
+        "--quick", "--json", "--only", "ik,firmware,sim,dryrun", "--n", "30", "--repeats", "1", "--engines", FAST_ENGINES,
         blocked="torch",
     )
     assert data is not None, err
@@ -99,6 +99,12 @@ def test_every_requested_engine_is_measured_or_skipped_with_a_reason(ik_run: dic
     assert "firmware.solve_mean_cycles" in fig or skipped.get("firmware")
     for plant in ("kinematic", "physics"):
         assert fig.get(f"sim.{plant}.realtime_x", 0) > 0 or skipped.get(f"sim.{plant}") or skipped.get("sim")
+    # the dry run flew the whole paper7 mission; its factor is simulated over wall seconds
+    assert fig["dryrun.paper7.serial.reached_n"] == fig["dryrun.paper7.serial.waypoints_n"] == 7
+    assert fig["dryrun.paper7.serial.sim_s"] > 5.0
+    assert 0 < fig["dryrun.paper7.serial.realtime_x"] <= fig["dryrun.paper7.serial.run_realtime_x"]
+    dry = next(g for g in ik_run["goals"] if g["key"] == "dryrun.paper7.serial.realtime_x")
+    assert dry["threshold"] == 200 and dry["measured"] == fig["dryrun.paper7.serial.realtime_x"]
     statuses = {g["goal"]: g["status"] for g in ik_run["goals"]}
     assert statuses and set(statuses.values()) <= {"PASS", "MISS", "SKIP"}
     ann = next(g for g in ik_run["goals"] if g["key"] == "ik.ann_numpy.batch_targets_per_s")
