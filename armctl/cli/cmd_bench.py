@@ -34,7 +34,9 @@ from ik_net.cost_model import REFERENCE_CPU_HZ
 
 SECTIONS = ("ik", "firmware", "sim", "dryrun", "link", "train")
 DRYRUN_MIN_REALTIME_X = 200.0  # issue 18: armctl dryrun paper7, kinematic plant
-TRAIN_BUDGET_S = 600.0  # issue 3: the default model trains in under 10 minutes here
+DLS_MAX_PER_TARGET_US = 200.0  # issue 18
+TRAIN_BUDGET_S = 600.0
+TRAIN_FAST_BUDGET_S = 120.0  # issue 18: the shipped recipe to its own accuracy  # issue 3: the default model trains in under 10 minutes here
 # Issue 4's reference core (5,000 cycles = 50 us at 100 MHz): the keys that name it; the
 # modelled board's own clock is BOARD.cpu_hz (firmware_sim/board.py)
 CORE_HZ = REFERENCE_CPU_HZ
@@ -437,6 +439,9 @@ def evaluate_goals(res, sections: list[str]) -> None:
                           vec_speed, 100.0, extra_ok=bool(same),
                           note=f"firmware_py {_us(fw_us)} us vs fixed_vec batch; one-per-call {_us(vec_us)} us"))
         goals.append(Goal("vectorised integer engine throughput", "ik.fixed_vec.batch_targets_per_s", vec_batch, 500_000.0))
+        goals.append(Goal("vectorised integer engine throughput (issue 18)", "ik.fixed_vec.batch_targets_per_s",
+                          vec_batch, 1_000_000.0, extra_ok=bool(same)))
+        goals.extend(_float_solver_goals(res, rtb_us))
         goals.append(Goal("float ANN numpy batch throughput", "ik.ann_numpy.batch_targets_per_s",
                           res.get("ik.ann_numpy.batch_targets_per_s"), 2_000_000.0,
                           note=f"at N = {res.get('ik.targets_n')}"))
@@ -466,7 +471,30 @@ def evaluate_goals(res, sections: list[str]) -> None:
                           higher_is_better=False, extra_ok=reached is not None,
                           note=f"{_mm(res.get('train.default_model.val_mean_mm'))} mm"
                                + ("" if reached else f"; not reached, gave up after {gave_up:.0f} s")))
+        goals.append(Goal("training reaches the shipped model's validation mean error (issue 18: <= 120 s)",
+                          "train.to_default_accuracy_s", reached if reached else gave_up, TRAIN_FAST_BUDGET_S,
+                          higher_is_better=False, extra_ok=reached is not None))
     res.goals.extend(goals)
+
+
+def _float_solver_goals(res, rtb_us: float | None) -> list:
+    """Issue 18: the float solvers as fast as the C++ reference, each on the bench targets."""
+    from armctl.bench.common import Goal
+
+    an_us = res.get("ik.analytic.per_target_us")
+    an_vs_rtb = rtb_us / an_us if an_us and rtb_us else None
+    if an_vs_rtb is not None:
+        res.put("ik.analytic.speedup_vs_rtb_x", an_vs_rtb)
+    ok = lambda key: (res.get(f"{key}.mean_mm") or 0.0) < 1e-6  # noqa: E731  (exact solvers stay exact)
+    return [
+        Goal("analytic per target faster than rtb ets.ik_LM (same run, issue 18)", "ik.analytic.speedup_vs_rtb_x",
+             an_vs_rtb, 1.0, extra_ok=ok("ik.analytic"),
+             note=f"analytic {_us(an_us)} us, rtb {_us(rtb_us)} us"),
+        Goal("analytic batched throughput (issue 18)", "ik.analytic.batch_targets_per_s",
+             res.get("ik.analytic.batch_targets_per_s"), 1_000_000.0, extra_ok=ok("ik.analytic")),
+        Goal("dls per target (issue 18)", "ik.dls.per_target_us", res.get("ik.dls.per_target_us"),
+             DLS_MAX_PER_TARGET_US, higher_is_better=False, extra_ok=ok("ik.dls")),
+    ]
 
 
 def _x(v: float | None) -> str:
@@ -530,7 +558,7 @@ def render_markdown(res, out: dict) -> str:
         parts += ["", "**Other figures**", "", render_markdown_table(["figure", "value [min..max]"], rows)]
     header, rows = render_goals(res.goals)
     if rows:
-        parts += ["", "**Goals (issue 9)**", "", render_markdown_table(header, rows)]
+        parts += ["", "**Goals** (each names its issue where it is not issue 9)", "", render_markdown_table(header, rows)]
     if res.skipped:
         parts += ["", "**Skipped**", ""] + [f"- `{k}`: {v}" for k, v in res.skipped.items()]
     if res.errors:
@@ -557,7 +585,7 @@ def render_report(res, out: dict) -> str:
         parts.append(render_table("Other figures", ["figure", "value [min..max]"], rows))
     header, rows = render_goals(res.goals)
     if rows:
-        parts.append(render_table("Goals (issue 9)", header, rows))
+        parts.append(render_table("Goals (each names its issue where it is not issue 9)", header, rows))
     if res.skipped:
         parts.append("Skipped:\n" + "\n".join(f"  {k}: {v}" for k, v in res.skipped.items()))
     if res.errors:
