@@ -137,9 +137,13 @@ class Sitl:
     def now_us(self) -> int:
         return self.world.clock.now_us
 
-    def run_ms(self, ms: int) -> None:
-        """Advance simulated time by `ms` milliseconds (one control tick each)."""
-        self.world.run_ms(ms)
+    def run_ms(self, ms: int, *, plant_every_ms: bool = False) -> None:
+        """Advance simulated time by `ms` milliseconds (one control tick each; World.run_ms)."""
+        self.world.run_ms(ms, plant_every_ms=plant_every_ms)
+
+    def quiet_ms(self, limit_ms: int) -> int:
+        """How many of the next ``limit_ms`` milliseconds nothing happens in (World.quiet_ms)."""
+        return self.world.quiet_ms(limit_ms)
 
     # ------------------------------------------------------------------ host side
     def uart_host_write(self, data: bytes) -> None:
@@ -193,8 +197,11 @@ class SitlBus:
     def node(self, node_id: int) -> Sitl:
         return self.nodes[node_id]
 
-    def run_ms(self, ms: int) -> None:
-        self.world.run_ms(ms)
+    def run_ms(self, ms: int, *, plant_every_ms: bool = False) -> None:
+        self.world.run_ms(ms, plant_every_ms=plant_every_ms)
+
+    def quiet_ms(self, limit_ms: int) -> int:
+        return self.world.quiet_ms(limit_ms)
 
     def can_host_send(self, arbitration_id: int, data: bytes) -> bool:
         """False when the host adapter's transmit buffer is full (the frame is dropped)."""

@@ -17,8 +17,15 @@ reads. Each simulated millisecond, in this order:
 4. every board's MCU runs one control tick, unless it is powered off or hung; a tick that
    lets the watchdog expire, or a hang that outlasts it, resets the MCU.
 
+Tickless idle (``World.tickless``, on by default): when no frame starts, the bus is idle and
+every MCU says it has nothing to do until a known tick (``Firmware.idle_until_ms``: its next
+telemetry, heartbeat or host-lost deadline, nothing waiting in its links), the world moves
+the clock over those milliseconds in one step and each MCU accounts for its idle ticks at
+once (``Firmware.skip_idle``). Every observable is the same as stepping them one by one;
+``quiet_ms`` tells a caller how far it may step without missing anything.
+
 At the end of a run every plant is advanced to the clock, so what a caller measures is the
-state now. Same seeds and same inputs give the same bytes out. ``firmware_sim.sitl.Sitl``
+state now (``plant_every_ms``: at every millisecond, as calls of ``run_ms(1)`` would). Same seeds and same inputs give the same bytes out. ``firmware_sim.sitl.Sitl``
 (one board) and ``SitlBus`` (several on one bus) are views over a World.
 """
 
@@ -41,6 +48,7 @@ from firmware_sim.plant.presets import load_preset
 
 PLANTS = ("kinematic", "physics")
 STEP_US = 1000  # the world's step: one millisecond
+NEVER_US = 1 << 62  # a board that never ticks (powered off) sets no deadline
 NODE_ID_MAX = 63  # CAN node ids are 6 bits; 0 is the broadcast address
 
 
@@ -252,6 +260,20 @@ class Board:
         if self.watchdog.expired():
             self.reset_mcu(by_watchdog=True)
 
+    def _quiet_until_us(self) -> int:
+        """The time of the last tick up to which this MCU only idles (tickless idle); at most
+        the clock when its next tick may have work."""
+        if not self.powered:
+            return NEVER_US  # no ticks at all (its PWM frames still latch)
+        if self.cpu.hang_us or self._overrides_pending or self.pwm.frame_pending:
+            return 0
+        return self.clock.boot_us + (self.firmware.idle_until_ms() - 1) * STEP_US
+
+    def _skip_idle(self) -> None:
+        """The world skipped this MCU's idle ticks up to now (see _quiet_until_us)."""
+        if self.powered:
+            self.firmware.skip_idle()
+
     # ------------------------------------------------------------------ inspection
     @property
     def state(self) -> int:
@@ -298,10 +320,12 @@ class Board:
 
 
 class World:
-    """One clock, one CAN bus (seeded with ``seed``) and the boards on it."""
+    """One clock, one CAN bus (seeded with ``seed``) and the boards on it. ``tickless``
+    False steps every millisecond (the reference the tickless stepping must equal)."""
 
-    def __init__(self, *, seed: int = 0) -> None:
+    def __init__(self, *, seed: int = 0, tickless: bool = True) -> None:
         self.seed = seed
+        self.tickless = tickless
         self.clock = SimClock()
         self.can_bus = SimCanBus(seed=seed)
         self.boards: list[Board] = []
@@ -351,21 +375,66 @@ class World:
                 return b
         raise KeyError(f"no board with node id {node_id}")
 
-    def run_ms(self, ms: int) -> None:
-        """Advance simulated time by ``ms`` milliseconds: the only loop that moves time."""
+    def quiet_ms(self, limit_ms: int) -> int:
+        """How many of the next ``limit_ms`` milliseconds are quiet: no PWM frame starts,
+        the bus is idle and every MCU only idles, so nothing leaves a board (0 with tickless
+        off). A host sending input at a known time limits the span to it."""
+        now = self.clock.now_us
+        quiet = self._quiet_until_us(now + int(limit_ms) * STEP_US) if self.tickless else now
+        return (quiet - now) // STEP_US
+
+    def _quiet_until_us(self, end_us: int) -> int:
+        """The last millisecond up to ``end_us`` before which nothing but idle ticks
+        happen (the clock itself when the next millisecond is not quiet)."""
+        now = self.clock.now_us
+        bus = self.can_bus
+        if bus.pending or bus.host_tx or bus.busy:
+            return now
+        until = end_us
+        for b in self.boards:
+            frame = b.next_frame_us - STEP_US  # the latch millisecond is not quiet
+            if frame < until:
+                until = frame
+            board = b._quiet_until_us()
+            if board < until:
+                until = board
+        return until if until > now else now
+
+    def run_ms(self, ms: int, *, plant_every_ms: bool = False) -> None:
+        """Advance simulated time by ``ms`` milliseconds: the only loop that moves time.
+        ``plant_every_ms``: advance the plants at every millisecond, so the plants' state
+        (a kinematic plant's floats) is what ``ms`` calls of ``run_ms(1)`` leave."""
         clock = self.clock
         bus = self.can_bus
         boards = self.boards
-        for _ in range(int(ms)):
+        tickless = self.tickless
+        end_us = clock.now_us + int(ms) * STEP_US
+        while clock.now_us < end_us:
             t = clock.now_us + STEP_US
+            quiet = self._quiet_until_us(end_us) if tickless else 0
+            if quiet >= t and plant_every_ms:
+                for at in range(t, quiet, STEP_US):  # the last one below, as for a step
+                    for b in boards:
+                        b.plant.advance(at)
+            skip = quiet >= t
+            if skip:
+                t = quiet
             clock.now_us = t
+            if skip:
+                for b in boards:
+                    b._skip_idle()
+            else:
+                for b in boards:
+                    if t >= b.next_frame_us:
+                        b._latch_frame(t)
+                if bus.pending or bus.host_tx or bus.busy:
+                    bus.step_ms(t // 1000)
+                for b in boards:
+                    b._tick()
+            if plant_every_ms:
+                for b in boards:
+                    b.plant.advance(t)
+        if not plant_every_ms:
+            now = clock.now_us
             for b in boards:
-                if t >= b.next_frame_us:
-                    b._latch_frame(t)
-            if bus.pending or bus.host_tx or bus.busy:
-                bus.step_ms(t // 1000)
-            for b in boards:
-                b._tick()
-        now = clock.now_us
-        for b in boards:
-            b.plant.advance(now)
+                b.plant.advance(now)

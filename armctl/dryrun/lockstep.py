@@ -123,10 +123,11 @@ class Lockstep:
             self._thread = None
 
     # -- the server thread ---------------------------------------------------------------------
-    def _tick(self) -> None:
-        """One firmware millisecond, then what ``sim:`` does after each step: drain the MCU's
-        output to the endpoint and send the host heartbeat when it is due."""
-        self.sim.run_ms(1)
+    def _tick(self, ms: int = 1) -> None:
+        """One firmware millisecond (or ``ms`` quiet ones, see _run_until), then what
+        ``sim:`` does after each step: drain the MCU's output to the endpoint and send the
+        host heartbeat when it is due."""
+        self.sim.run_ms(ms, plant_every_ms=True)
         self.server._forward_output()
         if self.heartbeat_s and self.sim.now_us >= self._next_hb_us:
             self._next_hb_us = self.sim.now_us + int(round(self.heartbeat_s * 1e6))
@@ -150,6 +151,15 @@ class Lockstep:
 
             self.sim.uart_host_write(encode_serial(packet))
 
+    def _run_until(self, end_us: int) -> None:
+        """Tick up to ``end_us``, stepping over the quiet milliseconds (no output, nothing
+        but idle ticks: World.quiet_ms) up to the next host heartbeat in one step; the same
+        as ticking each, since a quiet millisecond has nothing to forward."""
+        sim = self.sim
+        while sim.now_us < end_us:
+            limit_us = min(end_us, self._next_hb_us) if self.heartbeat_s else end_us
+            self._tick(sim.quiet_ms((limit_us - sim.now_us) // 1000) or 1)
+
     def _serve(self) -> None:
         import time
 
@@ -169,8 +179,7 @@ class Lockstep:
                     continue
                 end_us = self.sim.now_us + int(round(seconds * 1e6))
                 wall_end = time.monotonic() + seconds
-                while self.sim.now_us < end_us:
-                    self._tick()
+                self._run_until(end_us)
                 if self.realtime:
                     time.sleep(max(0.0, wall_end - time.monotonic()))
                 done.set()

@@ -49,6 +49,11 @@ class SimPwm(Pwm):
     def enable_outputs(self, enabled: bool) -> None:
         self.enabled = bool(enabled)
 
+    @property
+    def frame_pending(self) -> bool:
+        """A frame started that the MCU has not yet seen (``frame_started`` not called)."""
+        return self._update_flag
+
     def frame_started(self) -> bool:
         flag = self._update_flag
         self._update_flag = False

@@ -127,6 +127,11 @@ class SimUart(Uart):
         self._rx += data
         self.rx_bytes += len(data)
 
+    @property
+    def host_pending(self) -> int:
+        """Bytes the MCU sent that the host has not read yet."""
+        return len(self._tx)
+
     def host_read(self) -> bytes:
         data = bytes(self._tx)
         self._tx.clear()

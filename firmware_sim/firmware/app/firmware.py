@@ -185,6 +185,39 @@ class Firmware:
         self.tick_overruns += 1
         self.flag(P.FAULT_BIT_TICK_OVERRUN)
 
+    # ------------------------------------------------------------------ tickless idle
+    def idle_until_ms(self) -> int:
+        """The first tick (ms since boot) with work to do if no input arrives and no PWM
+        frame starts before it: the next TELEMETRY frame, CAN heartbeat or host-lost check.
+        Every tick before it would only kick the watchdog and close an idle tick, which
+        ``skip_idle`` does for all of them at once (tickless idle, as FreeRTOS's
+        configUSE_TICKLESS_IDLE). 0 when the next tick may have work: frames waiting in a
+        link, the e-stop newly pressed, a tick missed, not booted yet."""
+        if not self.booted or self.hal.clock.millis() != self.last_tick_ms or not self.meter.idle_fits:
+            return 0
+        for session in self.sessions:
+            if session.more or session.has_input():
+                return 0
+        if self.hal.gpio.estop_active() and self.state != P.STATE_ESTOP:
+            return 0
+        telemetry = self.telemetry
+        wake = telemetry.next_ms
+        if telemetry.next_heartbeat_ms < wake:
+            wake = telemetry.next_heartbeat_ms
+        if (ARMED_STATES >> self.state) & 1 and self.heartbeat_timeout_ms and not self.host_lost_latched:
+            lost = self.last_host_ms + self.heartbeat_timeout_ms + 1  # first tick past the timeout
+            if lost < wake:
+                wake = lost
+        return wake
+
+    def skip_idle(self) -> None:
+        """Stand for the idle ticks up to the clock's millisecond, which the world skipped
+        (``idle_until_ms``): leave what the last of them would have left (the watchdog kicked
+        now, the tick time, an idle tick's cycles in the meter)."""
+        self.hal.watchdog.kick()
+        self.now_ms = self.last_tick_ms = self.hal.clock.millis()
+        self.meter.idle_ticks()
+
     # ------------------------------------------------------------------ servo task (50 Hz)
     def _track_measured(self) -> None:
         """While disarmed the setpoint follows the arm (clamped into the limits), so arming

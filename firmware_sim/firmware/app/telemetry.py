@@ -26,6 +26,14 @@ class CycleMeter:
         self.budget_cycles = BOARD.cycles_per_tick
         self.extra_cycles = 0  # charged by the work of this tick (IK, FK, snapping)
         self.cycles_max = 0
+        self.idle_fits = CYCLES_TICK <= self.budget_cycles  # an idle tick never overruns
+
+    def idle_ticks(self) -> None:
+        """Close idle ticks (nothing but CYCLES_TICK each) in one step, as start_tick and
+        end_tick(CYCLES_TICK) would for each; only when ``idle_fits``."""
+        self.extra_cycles = 0
+        if CYCLES_TICK > self.cycles_max:
+            self.cycles_max = CYCLES_TICK
 
     def start_tick(self) -> None:
         self.extra_cycles = 0
