@@ -326,6 +326,7 @@ class World:
     def __init__(self, *, seed: int = 0, tickless: bool = True) -> None:
         self.seed = seed
         self.tickless = tickless
+        self.skipped_ms = 0  # milliseconds stepped over by tickless idle
         self.clock = SimClock()
         self.can_bus = SimCanBus(seed=seed)
         self.boards: list[Board] = []
@@ -419,6 +420,7 @@ class World:
             skip = quiet >= t
             if skip:
                 t = quiet
+                self.skipped_ms += (t - clock.now_us) // STEP_US
             clock.now_us = t
             if skip:
                 for b in boards:

@@ -160,16 +160,34 @@ def model_check(arm, target_m, pulses_us, before_us, deadband_us: float, measure
 def best_snap_pulses(arm, target_m, q_rad, base_range: int = 1, pitch_range: int = 5) -> tuple[np.ndarray, float]:
     """The integer pulses near a solution whose tip lands closest to the target: moving along
     the arm's redundancy (the three pitch joints trade off) beats plain rounding. Returns
-    (pulses, error mm). A host-side measurement of what pulse snapping in the firmware gains."""
-    import itertools
+    (pulses, error mm). A host-side measurement of what pulse snapping in the firmware gains.
+
+    The candidates are every joint's pulse within its range of the rounded one (and inside
+    its calibrated limits), all combinations; the first one closest wins. FK runs once per
+    combination of the joints before the last two; the last two joints' transforms are
+    applied to those frames for all their values at once."""
+    from ik_net.arm import dh_transform
 
     p0 = np.round(rad_to_pulses(arm, q_rad))
-    offsets = np.array(list(itertools.product(range(-base_range, base_range + 1),
-                                              *[range(-pitch_range, pitch_range + 1)] * (arm.dof - 1))))
-    cand = p0 + offsets
-    p_lo = np.array([j.servo.pulse_min_us for j in arm.joints])
-    p_hi = np.array([j.servo.pulse_max_us for j in arm.joints])
-    cand = cand[np.all((cand >= p_lo) & (cand <= p_hi), axis=1)]
-    err = np.linalg.norm(arm.fk(pulses_to_rad(arm, cand)) - np.asarray(target_m, dtype=float), axis=1)
-    k = int(np.argmin(err))
-    return cand[k], float(err[k] * 1000)
+    ranges = [base_range] + [pitch_range] * (arm.dof - 1)
+    pulses = []  # per joint: its candidate pulses
+    for j, joint in enumerate(arm.joints):
+        values = p0[j] + np.arange(-ranges[j], ranges[j] + 1, dtype=float)
+        pulses.append(values[(values >= joint.servo.pulse_min_us) & (values <= joint.servo.pulse_max_us)])
+    widest = max(len(v) for v in pulses)
+    padded = np.stack([np.pad(v, (0, widest - len(v)), mode="edge") for v in pulses], axis=1)
+    angles = [pulses_to_rad(arm, padded)[: len(v), j] for j, v in enumerate(pulses)]
+    # frames before the second last joint, once per combination of the joints before it
+    head = np.stack(np.meshgrid(*angles[:-2], indexing="ij"), axis=-1)
+    rest = np.broadcast_to([angles[-2][0], angles[-1][0]], head.shape[:-1] + (2,))
+    frames = arm.fk_poses(np.concatenate([head, rest], axis=-1))[..., -3, :, :]
+    theta0, d, a, alpha = arm.dh[-2]
+    frames = frames[..., None, :, :] @ dh_transform(angles[-2] + theta0, d, a, alpha)
+    theta0, d, a, _alpha = arm.dh[-1]
+    theta = angles[-1] + theta0
+    origin = np.stack([a * np.cos(theta), a * np.sin(theta), np.full_like(theta, d), np.ones_like(theta)],
+                      axis=-1)  # the last joint's frame origin, in the frame before it
+    tips = origin @ np.swapaxes(frames[..., :3, :], -1, -2)  # itertools.product's order
+    err = np.linalg.norm(tips - np.asarray(target_m, dtype=float), axis=-1)
+    best = np.unravel_index(int(np.argmin(err)), err.shape)
+    return np.array([pulses[j][i] for j, i in enumerate(best)]), float(err[best] * 1000)
