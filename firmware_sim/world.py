@@ -396,6 +396,8 @@ class World:
             frame = b.next_frame_us - STEP_US  # the latch millisecond is not quiet
             if frame < until:
                 until = frame
+            if until <= now:
+                return now
             board = b._quiet_until_us()
             if board < until:
                 until = board

@@ -77,6 +77,7 @@ class HostHeartbeat:
         self.t0_s = transport.now()
         self.due_s = self.t0_s
         self.seq = 0
+        self._first_due: tuple[float, int] = (self.due_s, self._first_step_us(self.due_s))
         transport.add_tick_hook(self)
 
     def __call__(self, now_s: float) -> None:
@@ -86,8 +87,14 @@ class HostHeartbeat:
 
     def due_us(self, now_us: int) -> int:
         """The first step after ``now_us`` (steps are whole ms) at which it is sent."""
-        t_us = max(now_us + 1000, int(self.due_s * 1e3) * 1000 - 1000)
-        while t_us / 1e6 < self.due_s:  # the transport compares now_us / 1e6, as here
+        if self._first_due[0] != self.due_s:
+            self._first_due = (self.due_s, self._first_step_us(self.due_s))
+        return max(now_us + 1000, self._first_due[1])
+
+    @staticmethod
+    def _first_step_us(due_s: float) -> int:
+        t_us = int(due_s * 1e3) * 1000 - 1000
+        while t_us / 1e6 < due_s:  # the transport compares now_us / 1e6, as here
             t_us += 1000
         return t_us
 
@@ -134,12 +141,9 @@ class SimClock:
         while sitl.now_us < end_us:
             now_us = sitl.now_us
             quiet = sitl.quiet_ms((min(end_us, heartbeat.due_us(now_us)) - now_us) // 1000)
-            if quiet:
-                sitl.run_ms(quiet, plant_every_ms=True)
-            else:
-                sitl.run_ms(1)
-                if uart.host_pending:
-                    self.client.sleep(0.0)  # the transport collects after every step
+            sitl.run_ms(quiet or 1, plant_every_ms=True)
+            if uart.host_pending:
+                self.client.sleep(0.0)  # the transport collects after every step
             heartbeat(sitl.now_us / 1e6)
 
 
@@ -155,6 +159,8 @@ class SitlProbe:
         self.board = sitl.node(node) if hasattr(sitl, "nodes") else sitl
         plant = self.board.plant
         self.shadow = None
+        self._tip_key: tuple[int, int] | None = None
+        self._tip = np.zeros(3)
         if getattr(plant, "kind", "") != "kinematic":
             from firmware_sim.plant.kinematic import KinematicPlant
 
@@ -173,7 +179,12 @@ class SitlProbe:
         return self.board.plant
 
     def tip_m(self) -> np.ndarray:
-        return np.asarray(self.plant.tip_m(), dtype=float)
+        """The tip now; computed once per simulated instant (the plant changes only as
+        the world steps time: the runner samples it, then asks again when settling)."""
+        key = (self.board.now_us, id(self.plant))
+        if key != self._tip_key:
+            self._tip_key, self._tip = key, np.asarray(self.plant.tip_m(), dtype=float)
+        return self._tip.copy()
 
     def joints_rad(self) -> np.ndarray:
         return np.asarray(self.plant.joint_rad, dtype=float)
