@@ -265,9 +265,11 @@ class Board:
         the clock when its next tick may have work."""
         if not self.powered:
             return NEVER_US  # no ticks at all (its PWM frames still latch)
-        if self.cpu.hang_us or self._overrides_pending or self.pwm.frame_pending:
+        firmware = self.firmware
+        if self.cpu.hang_us or self._overrides_pending or self.pwm.frame_pending \
+                or "tick" in vars(firmware):  # a tick replaced from outside (an injected bug)
             return 0
-        return self.clock.boot_us + (self.firmware.idle_until_ms() - 1) * STEP_US
+        return self.clock.boot_us + (firmware.idle_until_ms() - 1) * STEP_US
 
     def _skip_idle(self) -> None:
         """The world skipped this MCU's idle ticks up to now (see _quiet_until_us)."""
