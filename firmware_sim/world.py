@@ -25,8 +25,9 @@ once (``Firmware.skip_idle``). Every observable is the same as stepping them one
 ``quiet_ms`` tells a caller how far it may step without missing anything.
 
 At the end of a run every plant is advanced to the clock, so what a caller measures is the
-state now (``plant_every_ms``: at every millisecond, as calls of ``run_ms(1)`` would). Same seeds and same inputs give the same bytes out. ``firmware_sim.sitl.Sitl``
-(one board) and ``SitlBus`` (several on one bus) are views over a World.
+state now (``plant_every_ms``: at every millisecond, as calls of ``run_ms(1)`` would). Same
+seeds and same inputs give the same bytes out. ``firmware_sim.sitl.Sitl`` (one board) and
+``SitlBus`` (several on one bus) are views over a World.
 """
 
 from __future__ import annotations
@@ -410,33 +411,26 @@ class World:
         ``plant_every_ms``: advance the plants at every millisecond, so the plants' state
         (a kinematic plant's floats) is what ``ms`` calls of ``run_ms(1)`` leave."""
         clock = self.clock
-        bus = self.can_bus
         boards = self.boards
         tickless = self.tickless
         end_us = clock.now_us + int(ms) * STEP_US
         while clock.now_us < end_us:
             t = clock.now_us + STEP_US
             quiet = self._quiet_until_us(end_us) if tickless else 0
-            if quiet >= t and plant_every_ms:
-                for at in range(t, quiet, STEP_US):  # the last one below, as for a step
-                    for b in boards:
-                        b.plant.advance(at)
-            skip = quiet >= t
+            skip = quiet >= t  # tickless idle: the quiet milliseconds in one step
             if skip:
+                if plant_every_ms:
+                    for at in range(t, quiet, STEP_US):  # the last one below, as for a step
+                        for b in boards:
+                            b.plant.advance(at)
+                self.skipped_ms += (quiet - clock.now_us) // STEP_US
                 t = quiet
-                self.skipped_ms += (t - clock.now_us) // STEP_US
             clock.now_us = t
             if skip:
                 for b in boards:
                     b._skip_idle()
             else:
-                for b in boards:
-                    if t >= b.next_frame_us:
-                        b._latch_frame(t)
-                if bus.pending or bus.host_tx or bus.busy:
-                    bus.step_ms(t // 1000)
-                for b in boards:
-                    b._tick()
+                self._step_ms(t)
             if plant_every_ms:
                 for b in boards:
                     b.plant.advance(t)
@@ -444,3 +438,15 @@ class World:
             now = clock.now_us
             for b in boards:
                 b.plant.advance(now)
+
+    def _step_ms(self, t: int) -> None:
+        """The millisecond ending at ``t`` (the clock already there): PWM latches, the bus,
+        the MCU ticks."""
+        bus = self.can_bus
+        for b in self.boards:
+            if t >= b.next_frame_us:
+                b._latch_frame(t)
+        if bus.pending or bus.host_tx or bus.busy:
+            bus.step_ms(t // 1000)
+        for b in self.boards:
+            b._tick()
