@@ -24,7 +24,6 @@ import numpy as np
 from ik_net.arm import Arm, load_arm
 
 DEFAULT_BUDGET_S = 540.0  # training; verification and writing fit the rest of 10 minutes
-NEAR_LIMIT_RAD = 1e-3
 VERIFY_SEED = 0x1A6E
 VERIFY_N = 1000  # targets per kind (uniform joints, near-limit joints)
 FIRMWARE_N = VERIFY_N  # the firmware engine is vectorised and bit-exact with the firmware
@@ -44,42 +43,50 @@ class BuildResult:
     training: dict = field(default_factory=dict)  # epochs_run, stop_reason, ... ({} with --model)
 
 
-def near_limit_joints(arm: Arm, n: int, rng: np.random.Generator) -> np.ndarray:
-    """(n, dof) joint samples with one or more joints within NEAR_LIMIT_RAD of a limit."""
-    lo, hi = arm.lower_rad, arm.upper_rad
-    q = rng.uniform(lo, hi, size=(n, arm.dof))
-    for i in range(n):
-        k = int(rng.integers(1, arm.dof + 1))
-        for j in rng.choice(arm.dof, size=k, replace=False):
-            off = rng.uniform(0.0, NEAR_LIMIT_RAD)
-            q[i, j] = lo[j] + off if rng.random() < 0.5 else hi[j] - off
-    return q
-
-
 def verify_targets(arm: Arm, n: int = VERIFY_N, seed: int = VERIFY_SEED) -> dict[str, np.ndarray]:
-    """Held-out reachable targets (metres): FK of uniform and of near-limit joint samples,
-    from their own seed stream (never a training one)."""
+    """Held-out reachable targets (metres): FK of uniform and of near-limit joint samples
+    (ik_net.data's, one or more joints within NEAR_LIMIT_RAD of a limit), from their own seed
+    stream (never a training one)."""
+    from ik_net.data import sample_joints, sample_joints_near_limits
+
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0xB17D]))
-    uniform = rng.uniform(arm.lower_rad, arm.upper_rad, size=(n, arm.dof))
-    return {"uniform": arm.fk(uniform), "near_limit": arm.fk(near_limit_joints(arm, n, rng))}
+    uniform = sample_joints(arm, n, rng)
+    return {"uniform": arm.fk(uniform), "near_limit": arm.fk(sample_joints_near_limits(arm, n, rng))}
 
 
-def _summary(res) -> dict[str, float]:
-    e_mm = np.asarray(res.error_m) * 1e3
-    return {
+def _summary(res, rows: slice, reported: np.ndarray | None) -> dict[str, float]:
+    """Tip error (mm) and fractions of one engine's result over ``rows``; ``reachable`` is the
+    float64 verdict (ik_net.ik_result), ``reported_reachable`` the firmware's own status."""
+    e_mm = np.asarray(res.error_m[rows]) * 1e3
+    out = {
         "mean_mm": round(float(e_mm.mean()), 4),
         "p99_mm": round(float(np.percentile(e_mm, 99)), 4),
         "max_mm": round(float(e_mm.max()), 4),
-        "within_limits": round(float(np.mean(res.within_limits)), 4),
-        "n": int(e_mm.size),
+        "within_limits": round(float(np.mean(res.within_limits[rows])), 4),
+        "reachable": round(float(np.mean(res.reachable[rows])), 4),
     }
+    if reported is not None:
+        out["reported_reachable"] = round(float(np.mean(reported[rows])), 4)
+    out["n"] = int(e_mm.size)
+    return out
+
+
+def _firmware_solve(arm: Arm, targets: np.ndarray, model_path: Path):
+    """The firmware solver's result and its own verdict per target (status bit 0 clear)."""
+    from ik_net.engine_fixed import mdeg_to_rad, solve_firmware_ints
+    from ik_net.ik_result import make_result
+
+    status, q_mdeg, _, _ = solve_firmware_ints(arm, targets, None, model_path)
+    return make_result(arm, "firmware", targets, mdeg_to_rad(q_mdeg)), (status & 1) == 0
 
 
 def measure_accuracy(arm: Arm, model_path: Path, *, firmware_n: int = FIRMWARE_N,
                      n: int = VERIFY_N, float_engine: bool = True) -> dict:
     """Accuracy per engine and target kind (mm, float64 FK of the joints each returns):
     "float" the float64 network, "fixed" the quantised network alone, "firmware" the
-    quantised network plus the firmware's integer refinement (what the MCU runs)."""
+    quantised network plus the firmware's integer refinement (what the MCU runs), which also
+    reports how many targets the firmware itself said it reached. Kinds: "uniform",
+    "near_limit" and "mix" (both together, half of it near a limit)."""
     from ik_net.engines import get_engine
 
     out: dict = {}
@@ -87,11 +94,17 @@ def measure_accuracy(arm: Arm, model_path: Path, *, firmware_n: int = FIRMWARE_N
     for label, engine, count in engines:
         if count <= 0 or (label == "float" and not float_engine):
             continue
-        solver = get_engine(engine)
-        block = {}
-        for kind, targets in verify_targets(arm, n).items():
-            block[kind] = _summary(solver(arm, targets[:count], None, model_path=model_path))
-        out[label] = block
+        kinds = {kind: t[:count] for kind, t in verify_targets(arm, n).items()}
+        targets = np.concatenate(list(kinds.values()))
+        if label == "firmware":
+            res, reported = _firmware_solve(arm, targets, model_path)
+        else:
+            res, reported = get_engine(engine)(arm, targets, None, model_path=model_path), None
+        rows, start = {}, 0
+        for kind, t in kinds.items():
+            rows[kind], start = slice(start, start + len(t)), start + len(t)
+        rows["mix"] = slice(0, start)
+        out[label] = {kind: _summary(res, sl, reported) for kind, sl in rows.items()}
     return out
 
 
@@ -162,9 +175,10 @@ def shipped_image_files(arm_name: str, model_name: str) -> dict[str, bytes]:
 
 def build(arm: Arm, *, out_dir: str | Path | None = None, budget_s: float = DEFAULT_BUDGET_S, seed: int = 0,
           model_path: str | Path | None = None, hidden: list[int] | None = None,
-          n_train: int | None = None, progress: bool = True) -> BuildResult:
-    """``hidden`` and ``n_train`` override the training defaults (ik_net.train.TrainConfig;
-    a small net on few samples builds in seconds, for tests)."""
+          n_train: int | None = None, warmup_epochs: int | None = None,
+          progress: bool = True) -> BuildResult:
+    """``hidden``, ``n_train`` and ``warmup_epochs`` override the training defaults
+    (ik_net.train.TrainConfig; a small net on few samples builds in seconds, for tests)."""
     from firmware_sim.images import cache_dir
     from ik_net.image import write_image
     from ik_net.model import ModelFileError, check_model_arm, load_model
@@ -180,6 +194,8 @@ def build(arm: Arm, *, out_dir: str | Path | None = None, budget_s: float = DEFA
         overrides: dict = {}
         if hidden:
             overrides["hidden"] = hidden
+        if warmup_epochs is not None:
+            overrides["warmup_epochs"] = warmup_epochs
         if n_train:
             overrides.update(n_train=n_train, n_val=max(1, n_train // 5), lm_batch=min(n_train, 4000))
         model_path, training = _train(arm, budget_s, seed, overrides, progress, out)

@@ -34,6 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", metavar="PATH", help="use this trained model (JSON) and skip training")
     p.add_argument("--hidden", metavar="N,N,...", help="hidden layer sizes (default: the training default, 10,10,10,10)")
     p.add_argument("--n-train", type=int, metavar="N", help="training samples (default: the training default, 20000)")
+    p.add_argument("--warmup-epochs", type=int, metavar="N",
+                   help="Adam epochs before Levenberg-Marquardt (default: the training default)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_json_option(p)
     p.set_defaults(func=cmd_build)
@@ -52,8 +54,11 @@ def _hidden(text: str | None) -> list[int] | None:
 
 
 def _fmt(block: dict) -> str:
-    return (f"mean {block['mean_mm']:.4f} mm, p99 {block['p99_mm']:.4f}, max {block['max_mm']:.4f}, "
-            f"{100 * block['within_limits']:.1f} % within limits (n {block['n']})")
+    text = (f"mean {block['mean_mm']:.4f} mm, p99 {block['p99_mm']:.4f}, max {block['max_mm']:.4f}, "
+            f"{100 * block['within_limits']:.1f} % within limits")
+    if "reported_reachable" in block:
+        text += f", {100 * block['reported_reachable']:.1f} % reported reached"
+    return text + f" (n {block['n']})"
 
 
 def cmd_build(args: argparse.Namespace) -> int:
@@ -63,9 +68,12 @@ def cmd_build(args: argparse.Namespace) -> int:
     arm = load_arm_or_fail(args.arm)
     if args.n_train is not None and args.n_train < 10:
         raise CliError(f"--n-train must be >= 10, not {args.n_train}")
+    if args.warmup_epochs is not None and args.warmup_epochs < 0:
+        raise CliError(f"--warmup-epochs must be >= 0, not {args.warmup_epochs}")
     try:
         res = build(arm, out_dir=args.out, budget_s=args.budget_s, seed=args.seed, model_path=args.model,
-                    hidden=_hidden(args.hidden), n_train=args.n_train, progress=not args.quiet and sys.stderr.isatty())
+                    hidden=_hidden(args.hidden), n_train=args.n_train,
+                    warmup_epochs=args.warmup_epochs, progress=not args.quiet and sys.stderr.isatty())
     except (BuildError, ExportError) as exc:
         raise CliError(str(exc)) from exc
     except OSError as exc:
