@@ -14,7 +14,9 @@ turn, each in its own process, and prints them:
 3. ``armctl dryrun workspace --arm FILE --image DIR/<arm> --json`` (ideal servos), and the
    same for every shipped mission whose waypoints the arm can reach (analytic IK says so).
 
-Then one table and a JSON document (``DIR/designed_arms.json``; ``--json`` prints it), with a
+Then one table (firmware mix columns: mean and max mm, "told %" the share of targets the
+firmware reported reached, "fk %" the share within 0.01 mm by float64 FK, "limits %" within
+joint limits) and a JSON document (``DIR/designed_arms.json``; ``--json`` prints it), with a
 verdict per arm against issue 12's goals (GOALS). Run it with ``nice``: one build at a time.
 """
 
@@ -157,7 +159,7 @@ def _cell(block: dict, key: str, fmt: str = ".4f") -> str:
 
 def table(rows: list[dict]) -> str:
     head = (f"{'arm':17s} {'build s':>7s} | {'float mean/p99 mm: uniform':>26s} {'near-limit':>15s} "
-            f"{'mix':>15s} | {'firmware mix mean':>17s} {'max':>7s} {'reach %':>7s} {'limits %':>8s} | "
+            f"{'mix':>15s} | {'firmware mix mean':>17s} {'max':>7s} {'told %':>6s} {'fk %':>6s} {'limits %':>8s} | "
             f"{'dry runs (reached/waypoints, mean mm)':s}  verdict")
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -171,7 +173,7 @@ def table(rows: list[dict]) -> str:
         missed = [k for k, ok in r["goals"].items() if not ok]
         lines.append(f"{r['arm']:17s} {r['build']['wall_s']:7.1f} | {floats[0]:>26s} {floats[1]:>15s} {floats[2]:>15s} | "
                      f"{_cell(fw, 'mean_mm'):>17s} {_cell(fw, 'max_mm', '.3f'):>7s} "
-                     f"{100 * fw['reported_reachable']:7.1f} {100 * fw['within_limits']:8.1f} | {runs}  "
+                     f"{100 * fw['reported_reachable']:6.1f} {100 * fw['reachable']:6.1f} {100 * fw['within_limits']:8.1f} | {runs}  "
                      + ("PASS" if r["pass"] else "MISS " + ",".join(missed)))
     return "\n".join(lines)
 
