@@ -1,6 +1,6 @@
 """`armctl build`: a firmware image for any arm of the family (docs/IMAGE.md).
 
-    result = build(arm, out_dir=None, budget_s=540, seed=0, model_path=None)
+    result = build(arm, out_dir=None, budget_s=500, seed=0, model_path=None)
 
 train (ik_net.train, bounded by the budget) -> quantise and export (ik_net.export) ->
 verify (float, fixed and firmware accuracy on held-out uniform and near-limit targets; the
@@ -23,7 +23,14 @@ import numpy as np
 
 from ik_net.arm import Arm, load_arm
 
-DEFAULT_BUDGET_S = 540.0  # training; verification and writing fit the rest of 10 minutes
+# training; torch start-up, data, verification and writing fit the rest of 10 minutes (a
+# 540 s budget built in 576 s at load average 6 here: too close)
+DEFAULT_BUDGET_S = 500.0
+# Adam epochs before LM unless the caller says otherwise: from the random init, LM alone can
+# stall in a minute with the budget unused (measured on ik_net/arms/examples/reach_over:
+# max_fail after 32 epochs at 220 mm mean; with 20 Adam epochs first, 12 mm; on
+# compact_mirrored 0.55 -> 0.31 mm float mean over the mix)
+DEFAULT_WARMUP_EPOCHS = 20
 VERIFY_SEED = 0x1A6E
 VERIFY_N = 1000  # targets per kind (uniform joints, near-limit joints)
 FIRMWARE_N = VERIFY_N  # the firmware engine is vectorised and bit-exact with the firmware
@@ -194,8 +201,7 @@ def build(arm: Arm, *, out_dir: str | Path | None = None, budget_s: float = DEFA
         overrides: dict = {}
         if hidden:
             overrides["hidden"] = hidden
-        if warmup_epochs is not None:
-            overrides["warmup_epochs"] = warmup_epochs
+        overrides["warmup_epochs"] = DEFAULT_WARMUP_EPOCHS if warmup_epochs is None else warmup_epochs
         if n_train:
             overrides.update(n_train=n_train, n_val=max(1, n_train // 5), lm_batch=min(n_train, 4000))
         model_path, training = _train(arm, budget_s, seed, overrides, progress, out)

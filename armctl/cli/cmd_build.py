@@ -21,7 +21,7 @@ EPILOG = """examples:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from armctl.build import DEFAULT_BUDGET_S
+    from armctl.build import DEFAULT_BUDGET_S, DEFAULT_WARMUP_EPOCHS
 
     p = sub.add_parser("build", help="train, quantise, verify and write a firmware image for an arm",
                        description=__doc__, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hidden", metavar="N,N,...", help="hidden layer sizes (default: the training default, 10,10,10,10)")
     p.add_argument("--n-train", type=int, metavar="N", help="training samples (default: the training default, 20000)")
     p.add_argument("--warmup-epochs", type=int, metavar="N",
-                   help="Adam epochs before Levenberg-Marquardt (default: the training default)")
+                   help=f"Adam epochs before Levenberg-Marquardt (default {DEFAULT_WARMUP_EPOCHS})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_json_option(p)
     p.set_defaults(func=cmd_build)
