@@ -182,10 +182,12 @@ def shipped_image_files(arm_name: str, model_name: str) -> dict[str, bytes]:
 
 def build(arm: Arm, *, out_dir: str | Path | None = None, budget_s: float = DEFAULT_BUDGET_S, seed: int = 0,
           model_path: str | Path | None = None, hidden: list[int] | None = None,
-          n_train: int | None = None, warmup_epochs: int | None = None,
+          n_train: int | None = None, warmup_epochs: int | None = None, epochs: int | None = None,
           progress: bool = True) -> BuildResult:
-    """``hidden``, ``n_train`` and ``warmup_epochs`` override the training defaults
-    (ik_net.train.TrainConfig; a small net on few samples builds in seconds, for tests)."""
+    """``hidden``, ``n_train``, ``warmup_epochs`` and ``epochs`` override the training defaults
+    (ik_net.train.TrainConfig; a small net on few samples for a few epochs builds in seconds
+    and, stopped by its epochs rather than the clock, gives the same weights on a busy
+    machine: for tests)."""
     from firmware_sim.images import cache_dir
     from ik_net.image import write_image
     from ik_net.model import ModelFileError, check_model_arm, load_model
@@ -201,6 +203,8 @@ def build(arm: Arm, *, out_dir: str | Path | None = None, budget_s: float = DEFA
         overrides: dict = {}
         if hidden:
             overrides["hidden"] = hidden
+        if epochs is not None:
+            overrides["epochs"] = epochs
         overrides["warmup_epochs"] = DEFAULT_WARMUP_EPOCHS if warmup_epochs is None else warmup_epochs
         if n_train:
             overrides.update(n_train=n_train, n_val=max(1, n_train // 5), lm_batch=min(n_train, 4000))

@@ -173,7 +173,7 @@ def table(rows: list[dict]) -> str:
         missed = [k for k, ok in r["goals"].items() if not ok]
         lines.append(f"{r['arm']:17s} {r['build']['wall_s']:7.1f} | {floats[0]:>26s} {floats[1]:>15s} {floats[2]:>15s} | "
                      f"{_cell(fw, 'mean_mm'):>17s} {_cell(fw, 'max_mm', '.3f'):>7s} "
-                     f"{100 * fw['reported_reachable']:6.1f} {100 * fw['reachable']:6.1f} {100 * fw['within_limits']:8.1f} | {runs}  "
+                     f"{100 * fw['reported_reachable']:6.2f} {100 * fw['reachable']:6.2f} {100 * fw['within_limits']:8.1f} | {runs}  "
                      + ("PASS" if r["pass"] else "MISS " + ",".join(missed)))
     return "\n".join(lines)
 

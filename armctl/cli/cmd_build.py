@@ -36,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--n-train", type=int, metavar="N", help="training samples (default: the training default, 20000)")
     p.add_argument("--warmup-epochs", type=int, metavar="N",
                    help=f"Adam epochs before Levenberg-Marquardt (default {DEFAULT_WARMUP_EPOCHS})")
+    p.add_argument("--epochs", type=int, metavar="N",
+                   help="training epochs at most (default: the training default, 1000); with a budget "
+                   "that is not reached, the same seed gives the same image on any load")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_json_option(p)
     p.set_defaults(func=cmd_build)
@@ -68,12 +71,14 @@ def cmd_build(args: argparse.Namespace) -> int:
     arm = load_arm_or_fail(args.arm)
     if args.n_train is not None and args.n_train < 10:
         raise CliError(f"--n-train must be >= 10, not {args.n_train}")
+    if args.epochs is not None and args.epochs < 1:
+        raise CliError(f"--epochs must be >= 1, not {args.epochs}")
     if args.warmup_epochs is not None and args.warmup_epochs < 0:
         raise CliError(f"--warmup-epochs must be >= 0, not {args.warmup_epochs}")
     try:
         res = build(arm, out_dir=args.out, budget_s=args.budget_s, seed=args.seed, model_path=args.model,
                     hidden=_hidden(args.hidden), n_train=args.n_train,
-                    warmup_epochs=args.warmup_epochs, progress=not args.quiet and sys.stderr.isatty())
+                    warmup_epochs=args.warmup_epochs, epochs=args.epochs, progress=not args.quiet and sys.stderr.isatty())
     except (BuildError, ExportError) as exc:
         raise CliError(str(exc)) from exc
     except OSError as exc:

@@ -35,8 +35,9 @@ def tiny(tmp_path_factory):
     d = tmp_path_factory.mktemp("tiny")
     arm = d / "tiny.toml"
     arm.write_text(tiny_toml())
-    proc = armctl("build", "--arm", str(arm), "--budget-s", "3", "--hidden", "6,6", "--n-train", "1000",
-                  "--quiet", "--json", cache=d / "cache")
+    # stopped by its epochs, not the clock: the same image however busy the machine is
+    proc = armctl("build", "--arm", str(arm), "--budget-s", "120", "--epochs", "40", "--hidden", "6,6",
+                  "--n-train", "1000", "--quiet", "--json", cache=d / "cache")
     assert proc.returncode == 0, proc.stderr
     return arm, d / "cache", json.loads(proc.stdout)
 
@@ -49,12 +50,17 @@ def test_tiny_arm_builds_into_the_cache_keyed_by_its_hash(tiny):
     assert Path(out["image"]) == cache / "images" / h
     m = out["manifest"]
     assert m["arm_name"] == "tiny" and m["arm_hash"] == h and m["network"] == [3, 6, 6, 4]
-    assert out["training"]["epochs_run"] >= 1 and out["training"]["stop_reason"]
+    assert out["training"]["stop_reason"] == "epochs" and out["training"]["epochs_run"] == 60  # 20 Adam + 40 LM
     for kind in ("uniform", "near_limit"):
         fwb = m["accuracy"]["firmware"][kind]
         assert fwb["n"] == 1000 and fwb["within_limits"] == 1.0
-        assert fwb["mean_mm"] < 0.05  # the refinement, even behind a 3 s network
+        assert fwb["mean_mm"] < 0.05  # the refinement, even behind a 3 s network (~14 mm)
         assert m["accuracy"]["float"][kind]["mean_mm"] > 0  # measured, not left out
+        assert fwb["reachable"] >= 0.99 and fwb["reported_reachable"] >= 0.99  # the firmware's own verdict too
+    mix, uni, near = (m["accuracy"]["firmware"][k] for k in ("mix", "uniform", "near_limit"))
+    assert mix["n"] == 2000 and mix["max_mm"] == max(uni["max_mm"], near["max_mm"])
+    assert mix["mean_mm"] == pytest.approx((uni["mean_mm"] + near["mean_mm"]) / 2, abs=1e-4)
+    assert "reported_reachable" not in m["accuracy"]["float"]["mix"]  # only the firmware reports
     twin = m["accuracy"]["c_twin"]
     assert not twin["checked"] or twin["bit_exact"]
     assert (Path(out["image"]) / "firmware.img").stat().st_size == m["image_bytes"]
@@ -100,3 +106,7 @@ def test_model_for_another_arm_and_bad_options_are_one_line(tmp_path):
     assert proc.returncode == 2 and "paper4dof" in proc.stderr and proc.stderr.count("\n") == 1
     proc = armctl("build", "--arm", str(copy), "--budget-s", "0", cache=tmp_path)
     assert proc.returncode == 2 and "--budget-s must be > 0" in proc.stderr
+    proc = armctl("build", "--arm", str(copy), "--warmup-epochs", "-1", cache=tmp_path)
+    assert proc.returncode == 2 and "--warmup-epochs must be >= 0" in proc.stderr
+    proc = armctl("build", "--arm", str(copy), "--epochs", "0", cache=tmp_path)
+    assert proc.returncode == 2 and "--epochs must be >= 1" in proc.stderr

@@ -91,7 +91,7 @@ def test_a_missing_arm_file_is_one_line(tmp_path):
 
 
 def test_the_tool_builds_measures_and_flies_an_arm_it_has_not_seen(tmp_path):
-    """A new arm (the paper's on a 40 mm base, yaw -30..90 deg) on a seconds budget: whatever
+    """A new arm (the paper's on a 40 mm base, yaw -30..90 deg) built in seconds (40 epochs): whatever
     the figures, the verdict is the goals applied to the numbers the commands measured."""
     paper = (ROOT / "ik_net" / "arms" / "paper4dof.toml").read_text()
     text = paper.replace('name = "paper4dof"', 'name = "unseen"').replace("d_m = 0.0\na_m = 0.0", "d_m = 0.04\na_m = 0.0", 1)
@@ -99,8 +99,8 @@ def test_the_tool_builds_measures_and_flies_an_arm_it_has_not_seen(tmp_path):
     arm_file.write_text(text.replace("lower_deg = 0.0\nupper_deg = 90.0", "lower_deg = -30.0\nupper_deg = 90.0", 1))
     assert load_arm(arm_file).joints[0].d_m == 0.04 and load_arm(arm_file).joints[0].lower_rad < 0
     out = tmp_path / "out"
-    cmd = [sys.executable, "tools/designed_arms.py", str(arm_file), "--out", str(out), "--budget-s", "2",
-           "--build-args", "--hidden 6,6 --n-train 1000", "--n", "300", "--json"]
+    cmd = [sys.executable, "tools/designed_arms.py", str(arm_file), "--out", str(out), "--budget-s", "120",
+           "--build-args", "--epochs 40 --hidden 6,6 --n-train 1000", "--n", "300", "--json"]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode in (0, 1), proc.stderr
     doc = json.loads(proc.stdout)
