@@ -1,0 +1,363 @@
+"""Compiled kernel of ik_net.ik_analytic: the closed-form planar solve and the tool-pitch search,
+scalar code compiled by numba (one target per loop iteration; the batch runs the same loop).
+
+The search minimises a branch's score over the tool pitch gamma: the largest of the pitch
+joints' limit violations (negative inside: minus the smallest margin), of the wrist's shortfall
+out of the 2-link annulus, and of the target's distance off the arm plane. Each joint's
+violation |wrap(t - mid)| - half is the larger of two smooth "pieces" +-(t - mid) - half, so the
+score is the upper envelope of a few smooth functions of gamma whose derivatives are closed form.
+
+1. A coarse scan of SCAN_POINTS pitches gives the score and the slope of its active piece.
+   An interval whose left slope is negative and right slope positive holds a local minimum.
+2. Each such interval is refined: a Newton step on the difference of the two pieces
+   active at the bracket ends (their crossing: the kink where two joints are equally near
+   their limits, or one joint at the middle of its range), or a secant step on the slope when
+   one piece is active at both ends (a smooth minimum), safeguarded by bisection.
+
+Every minimum is refined to machine precision, so the smallest margin is as large as the
+old 96-point scan + ternary search found, or larger where that search stopped ~1e-8 rad short
+or settled in a worse basin (tests/ik_net/test_ik_analytic_reference.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+ARC_POINTS_PER_RAD = 6.0  # coarse scan of each arc of pitches keeping the wrist in reach
+ARC_MIN_POINTS = 8
+EDGE_IN_RAD = 1e-9
+SCAN_POINTS = 24  # coarse scan of the whole pitch range, for unreachable targets only
+MAX_REFINE = 60  # Newton / secant / bisection steps per interval (about 5 are typical)
+STEP_TOL_RAD = 1e-13  # a refinement stops when its step is this small
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+OFF_PLANE_TOL_M = 1e-7  # REACH_TOL_M * 0.01, as the numpy score had it
+LIMIT_SLACK_RAD = 1e-9  # Arm.within_limits' default tolerance
+
+# Layout of the per-arm constant vector (built by ik_analytic.kernel_constants).
+L2, L3, L4, D1, A1, UP, YAW_LO, YAW_HI = range(8)
+MID = 8  # MID + i: middle of pitch joint i's range (i = 1..3 -> 9..11), DH-angle space
+HALF = 12  # HALF + i: half of that range (13..15)
+G_LO, G_HI, SCALE, BOUND_ELBOW_UP, BOUND_ELBOW_DOWN = 16, 17, 18, 19, 20
+OFFSET = 21  # OFFSET + j: DH theta offset of joint j (21..24)
+LOWER = 25  # joint limits, joint-value space (25..28, 29..32)
+UPPER = 29
+DH = 33  # DH + 5 j + (0..4): theta offset, d, a, cos alpha, sin alpha of joint j
+N_CONSTANTS = DH + 20
+
+# Active pieces: 0..5 the pitch joints' (see _piece), 6 the reach shortfall, 7 off-plane; + OUTSIDE
+# when the wrist is out of the annulus (the elbow clipped straight or folded: other functions).
+REACH_PIECE = 6
+OFF_PIECE = 7
+OUTSIDE = 8
+
+
+@njit(cache=True, inline="always")
+def _wrap(a):
+    """wrap_angle: into (-pi, pi], as ik_result.wrap_angle computes it."""
+    return PI - (PI - a) % TWO_PI
+
+
+@njit(cache=True)
+def _point(k, u, v, e, g):
+    """Everything the search needs at one pitch: the pitch joints' deviations from the
+    middle of their ranges (dev2, dev3, dev4), their slopes, the reach piece and its slope."""
+    l2, l3, l4 = k[L2], k[L3], k[L4]
+    c, s = math.cos(g), math.sin(g)
+    wu = u - l4 * c
+    wv = v - l4 * s
+    d2 = wu * wu + wv * wv
+    cos3 = (d2 - (l2 * l2 + l3 * l3)) / (2.0 * l2 * l3)
+    inside = -1.0 < cos3 < 1.0
+    cos3 = min(max(cos3, -1.0), 1.0)
+    sin3 = math.sqrt(1.0 - cos3 * cos3)
+    t3 = e * math.acos(cos3)
+    t2 = math.atan2(wv, wu) - math.atan2(l3 * e * sin3, l2 + l3 * cos3)
+    t4 = g - t2 - t3
+    dd2 = 2.0 * l4 * (wu * s - wv * c)
+    dalpha = -l4 * (wu * c + wv * s) / d2 if d2 > 0.0 else 0.0
+    dt3 = 0.0
+    if inside and sin3 > 1e-300:
+        dt3 = -e * dd2 / (2.0 * l2 * l3 * sin3)
+    dt2 = dalpha - (l3 * l3 + l2 * l3 * cos3) / d2 * dt3 if d2 > 0.0 else 0.0
+    dt4 = 1.0 - dt2 - dt3
+    dev2 = _wrap(t2 - k[MID + 1])
+    dev3 = _wrap(t3 - k[MID + 2])
+    dev4 = _wrap(t4 - k[MID + 3])
+    dist = math.sqrt(d2)
+    over, under = dist - (l2 + l3), abs(l2 - l3) - dist
+    reach, dreach = -np.inf, 0.0
+    if over > 0.0 or under > 0.0:
+        ddist = dd2 / (2.0 * dist) if dist > 0.0 else 0.0
+        reach, dreach = (over, ddist) if over >= under else (under, -ddist)
+        reach *= k[SCALE]
+        dreach *= k[SCALE]
+    return dev2, dev3, dev4, dt2, dt3, dt4, reach, dreach, 0.0 if inside else 1.0
+
+
+@njit(cache=True, inline="always")
+def _piece(k, p, off_term, piece):
+    """Value and slope of one piece at a point p (a _point tuple). Pieces 2 (i - 1) + (0, 1)
+    are +dev_i - half_i and -dev_i - half_i of pitch joint i = 1..3."""
+    piece %= OUTSIDE
+    if piece == REACH_PIECE:
+        return p[6], p[7]
+    if piece == OFF_PIECE:
+        return off_term, 0.0
+    joint = piece // 2
+    sign = 1.0 if piece % 2 == 0 else -1.0
+    return sign * p[joint] - k[HALF + 1 + joint], sign * p[3 + joint]
+
+
+@njit(cache=True)
+def _score(k, p, off_term):
+    """(score, its slope, active piece) at a point: the upper envelope of the pieces."""
+    best, slope, active = off_term, 0.0, OFF_PIECE
+    for joint in range(3):
+        dev, dt = p[joint], p[3 + joint]
+        val = abs(dev) - k[HALF + 1 + joint]
+        if val > best:
+            best, slope, active = val, (dt if dev >= 0.0 else -dt), 2 * joint + (0 if dev >= 0.0 else 1)
+    if p[6] > best:
+        best, slope, active = p[6], p[7], REACH_PIECE
+    return best, slope, active + (OUTSIDE if p[8] > 0.0 else 0)
+
+
+@njit(cache=True)
+def _refine(k, u, v, e, off_term, a, pa, b, pb):
+    """Minimum of the score in [a, b], whose slope is negative at a and positive at b.
+    Returns (pitch, score)."""
+    sa, da, ia = _score(k, pa, off_term)
+    sb, db, ib = _score(k, pb, off_term)
+    best_g, best_s = (a, sa) if sa <= sb else (b, sb)
+    x, px = (a, pa) if sa <= sb else (b, pb)
+    for _ in range(MAX_REFINE):
+        if (ia >= OUTSIDE) != (ib >= OUTSIDE):
+            # One end in the annulus, one out: the pieces change there (and the elbow's slope
+            # is unbounded at its edge), so no model spans the bracket: bisect.
+            trial = 0.5 * (a + b)
+        elif ia != ib:  # Newton on the crossing of the two pieces active at the ends, from x
+            va, dva = _piece(k, px, off_term, ia)
+            vb, dvb = _piece(k, px, off_term, ib)
+            den = dva - dvb
+            trial = x - (va - vb) / den if den != 0.0 else 0.5 * (a + b)
+        else:  # one smooth piece: secant on its slope
+            trial = a - da * (b - a) / (db - da) if db != da else 0.5 * (a + b)
+        if not (a < trial < b):
+            trial = 0.5 * (a + b)
+        pt = _point(k, u, v, e, trial)
+        st, dt, it = _score(k, pt, off_term)
+        if st < best_s or (st == best_s and trial < best_g):
+            best_g, best_s = trial, st
+        step = abs(trial - x)
+        x, px = trial, pt
+        if dt < 0.0:
+            a, pa, sa, da, ia = trial, pt, st, dt, it
+        elif dt > 0.0:
+            b, pb, sb, db, ib = trial, pt, st, dt, it
+        else:
+            break  # flat: the off-plane term, or an exact stationary point
+        if step <= STEP_TOL_RAD or b - a <= STEP_TOL_RAD:
+            break
+    return best_g, best_s
+
+
+@njit(cache=True)
+def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s):
+    """Scan [a, b] at n pitches and refine every local minimum the slopes reveal; returns the
+    best (pitch, score) of those and of (best_g, best_s). With warp, the pitches crowd
+    towards both ends as (1 - cos) does: at the annulus' edge the elbow moves as the square
+    root of the pitch, and in the warped parameter its speed is bounded."""
+    prev = _point(k, u, v, e, a)
+    s_prev, d_prev, _ = _score(k, prev, off_term)
+    if s_prev < best_s:
+        best_g, best_s = a, s_prev
+    g_prev = a
+    for j in range(1, n):
+        frac = j / (n - 1)
+        if warp:
+            frac = 0.5 * (1.0 - math.cos(PI * frac))
+        g = a + (b - a) * frac if j < n - 1 else b
+        cur = _point(k, u, v, e, g)
+        s_cur, d_cur, _ = _score(k, cur, off_term)
+        if s_cur < best_s:
+            best_g, best_s = g, s_cur
+        if d_prev < 0.0 and d_cur > 0.0:  # every local minimum is refined: no estimate of
+            # its depth is safe (a joint's margin can plunge at the annulus' edge)
+            rg, rs = _refine(k, u, v, e, off_term, g_prev, prev, g, cur)
+            if rs < best_s:
+                best_g, best_s = rg, rs
+        prev, s_prev, d_prev, g_prev = cur, s_cur, d_cur, g
+    return best_g, best_s
+
+
+@njit(cache=True)
+def _arc_scan(k, u, v, e, off_term, lo, hi, best_g, best_s):
+    """_scan over every copy (mod 2 pi) of the pitch arc [lo, hi] inside [G_LO, G_HI]."""
+    g_lo, g_hi = k[G_LO], k[G_HI]
+    shift = math.ceil((g_lo - hi) / TWO_PI) * TWO_PI
+    while lo + shift < g_hi:
+        # Just inside the annulus' edge, where the elbow's slope (unbounded at the edge, and
+        # nought past it) tells whether the score falls towards it.
+        a, b = max(lo + shift + EDGE_IN_RAD, g_lo), min(hi + shift - EDGE_IN_RAD, g_hi)
+        if b > a:
+            n = max(ARC_MIN_POINTS, int(math.ceil(ARC_POINTS_PER_RAD * (b - a))) + 1)
+            best_g, best_s = _scan(k, u, v, e, off_term, a, b, n, True, best_g, best_s)
+        shift += TWO_PI
+    return best_g, best_s
+
+
+@njit(cache=True)
+def search_pitch(k, u, v, e, off_term):
+    """The pitch minimising one branch's score over [G_LO, G_HI]: (pitch, score).
+
+    An in-limit solution has its wrist inside the 2-link annulus, and the wrist circles the
+    target at L4 as the pitch turns: the pitches that keep it inside are closed-form arcs
+    (|wrist|^2 = r^2 + L4^2 - 2 r L4 cos(pitch - psi)), each scanned on its own. Where no
+    arc holds a solution inside the limits (the target is unreachable), the whole range is
+    scanned too, as the nearest-point search starts from its best."""
+    l2, l3, l4 = k[L2], k[L3], k[L4]
+    r = math.hypot(u, v)
+    psi = math.atan2(v, u)
+    best_g, best_s = k[G_LO], np.inf
+    if r > 0.0:
+        c_out = (r * r + l4 * l4 - (l2 + l3) ** 2) / (2.0 * l4 * r)  # |wrist| <= L2 + L3
+        c_in = (r * r + l4 * l4 - (l2 - l3) ** 2) / (2.0 * l4 * r)  # |wrist| >= |L2 - L3|
+        # inside <=> c_out <= cos(pitch - psi) <= c_in <=> inner <= |pitch - psi| <= outer
+        outer = math.acos(min(max(c_out, -1.0), 1.0))
+        inner = math.acos(min(max(c_in, -1.0), 1.0))
+        if c_out <= 1.0 and c_in >= -1.0 and inner < outer:
+            if inner == 0.0:  # one arc through psi (or the whole circle)
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi - outer, psi + outer, best_g, best_s)
+            elif outer == PI:  # one arc through psi + pi
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi + inner, psi + TWO_PI - inner, best_g, best_s)
+            else:
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi + inner, psi + outer, best_g, best_s)
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi - outer, psi - inner, best_g, best_s)
+    if not best_s < 0.0:
+        best_g, best_s = _scan(k, u, v, e, off_term, k[G_LO], k[G_HI], SCAN_POINTS, False, best_g, best_s)
+    return best_g, best_s
+
+
+@njit(cache=True)
+def _planar(k, u, v, e, g):
+    """Closed-form planar solve at a pitch: DH angles t2, t3, t4, each the equivalent angle
+    nearest the middle of its range (as ik_analytic's numpy _planar)."""
+    l2, l3, l4 = k[L2], k[L3], k[L4]
+    wu = u - l4 * math.cos(g)
+    wv = v - l4 * math.sin(g)
+    dist = math.hypot(wu, wv)
+    cos3 = min(max((dist * dist - l2 * l2 - l3 * l3) / (2.0 * l2 * l3), -1.0), 1.0)
+    t3 = e * math.acos(cos3)
+    t2 = math.atan2(wv, wu) - math.atan2(l3 * math.sin(t3), l2 + l3 * math.cos(t3))
+    t2 = k[MID + 1] + _wrap(t2 - k[MID + 1])
+    t3 = k[MID + 2] + _wrap(t3 - k[MID + 2])
+    t4 = k[MID + 3] + _wrap(g - t2 - t3 - k[MID + 3])
+    return t2, t3, t4
+
+
+@njit(cache=True)
+def _branch_score(k, u, v, e, off_term, g):
+    return _score(k, _point(k, u, v, e, g), off_term)[0]
+
+
+@njit(cache=True)
+def solve_one(k, x, y, z, pitch, has_pitch, theta):
+    """Best DH angles over the 4 (yaw, elbow) branches into theta[0:4]; returns the score.
+    Branch order and tie rule as the numpy solver: yaw towards the target first, elbow +1
+    first; the branch with the lowest score bound is searched first, then every branch whose
+    bound does not exceed the best score found."""
+    phi = math.atan2(y, x)
+    centre = 0.5 * (k[YAW_LO] + k[YAW_HI])
+    us = np.empty(4)
+    offs = np.empty(4)
+    yaws = np.empty(4)
+    bounds = np.empty(4)
+    elbows = (1.0, -1.0, 1.0, -1.0)
+    v = (z - k[D1]) * k[UP]
+    for b in range(2):
+        yaw = min(max(centre + _wrap(phi + b * PI - centre), k[YAW_LO]), k[YAW_HI])
+        c, s = math.cos(yaw), math.sin(yaw)
+        u = c * x + s * y - k[A1]
+        off = abs(-s * x + c * y)
+        off_bound = off * k[SCALE] if off > OFF_PLANE_TOL_M else -np.inf
+        for el in range(2):
+            j = 2 * b + el
+            yaws[j], us[j], offs[j] = yaw, u, off_bound
+            bounds[j] = max(off_bound, k[BOUND_ELBOW_UP] if el == 0 else k[BOUND_ELBOW_DOWN])
+    scores = np.full(4, np.inf)
+    gammas = np.zeros(4)
+    if has_pitch:
+        for j in range(4):
+            gammas[j] = pitch * k[UP]
+            scores[j] = _branch_score(k, us[j], v, elbows[j], offs[j], gammas[j])
+    else:
+        first = np.argmin(bounds)
+        gammas[first], scores[first] = search_pitch(k, us[first], v, elbows[first], offs[first])
+        for j in range(4):
+            if j != first and bounds[j] <= scores[first]:
+                gammas[j], scores[j] = search_pitch(k, us[j], v, elbows[j], offs[j])
+    best = np.argmin(scores)
+    t2, t3, t4 = _planar(k, us[best], v, elbows[best], gammas[best])
+    theta[0], theta[1], theta[2], theta[3] = yaws[best], t2, t3, t4
+    return scores[best]
+
+
+@njit(cache=True)
+def fk_tip(k, q, tip):
+    """Standard DH chain Rz(theta) Tz(d) Tx(a) Rx(alpha), as Arm.fk, into tip[0:3]."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    px, py, pz = 0.0, 0.0, 0.0
+    for j in range(4):
+        base = DH + 5 * j
+        th = q[j] + k[base]
+        d, a, ca, sa = k[base + 1], k[base + 2], k[base + 3], k[base + 4]
+        ct, st = math.cos(th), math.sin(th)
+        # local columns: x = (ct, st, 0), y = (-st ca, ct ca, sa), z = (st sa, -ct sa, ca)
+        lx, ly, lz = a * ct, a * st, d
+        px, py, pz = (r00 * lx + r01 * ly + r02 * lz + px, r10 * lx + r11 * ly + r12 * lz + py,
+                      r20 * lx + r21 * ly + r22 * lz + pz)
+        n00, n10, n20 = r00 * ct + r01 * st, r10 * ct + r11 * st, r20 * ct + r21 * st
+        n01 = -r00 * st * ca + r01 * ct * ca + r02 * sa
+        n11 = -r10 * st * ca + r11 * ct * ca + r12 * sa
+        n21 = -r20 * st * ca + r21 * ct * ca + r22 * sa
+        n02 = r00 * st * sa - r01 * ct * sa + r02 * ca
+        n12 = r10 * st * sa - r11 * ct * sa + r12 * ca
+        n22 = r20 * st * sa - r21 * ct * sa + r22 * ca
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = n00, n01, n02, n10, n11, n12, n20, n21, n22
+    tip[0], tip[1], tip[2] = px, py, pz
+
+
+@njit(cache=True)
+def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, score):
+    theta = np.empty(4)
+    p = pitch[row] if has_pitch else 0.0
+    score[row] = solve_one(k, targets[row, 0], targets[row, 1], targets[row, 2], p, has_pitch, theta)
+    for j in range(4):
+        q[row, j] = min(max(theta[j] - k[OFFSET + j], k[LOWER + j]), k[UPPER + j])
+    fk_tip(k, q[row], tip[row])
+    dx, dy, dz = tip[row, 0] - targets[row, 0], tip[row, 1] - targets[row, 1], tip[row, 2] - targets[row, 2]
+    error[row] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True)
+def solve_serial(k, targets, pitch, has_pitch):
+    """(joints (n, 4), tips (n, 3), tip errors (n,), scores (n,)), one target after another."""
+    n = targets.shape[0]
+    q, tip, error, score = np.empty((n, 4)), np.empty((n, 3)), np.empty(n), np.empty(n)
+    for row in range(n):
+        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, score)
+    return q, tip, error, score
+
+
+@njit(cache=True, parallel=True)
+def solve_parallel(k, targets, pitch, has_pitch):
+    """solve_serial, the targets shared among numba's threads."""
+    n = targets.shape[0]
+    q, tip, error, score = np.empty((n, 4)), np.empty((n, 3)), np.empty(n), np.empty(n)
+    for row in prange(n):
+        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, score)
+    return q, tip, error, score
