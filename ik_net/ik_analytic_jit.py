@@ -128,18 +128,19 @@ def _score(k, p, off_term):
 
 @njit(cache=True)
 def _refine(k, u, v, e, off_term, a, pa, b, pb):
-    """Minimum of the score in [a, b], whose slope is negative at a and positive at b.
-    Returns (pitch, score)."""
+    """A minimum of the score in [a, b], whose slope is negative at a and positive at b.
+    Returns (pitch, score, the pieces active at the final bracket's ends)."""
     sa, da, ia = _score(k, pa, off_term)
     sb, db, ib = _score(k, pb, off_term)
     best_g, best_s = (a, sa) if sa <= sb else (b, sb)
     x, px = (a, pa) if sa <= sb else (b, pb)
     for _ in range(MAX_REFINE):
+        crossing = ia != ib and (ia >= OUTSIDE) == (ib >= OUTSIDE)
         if (ia >= OUTSIDE) != (ib >= OUTSIDE):
             # One end in the annulus, one out: the pieces change there (and the elbow's slope
             # is unbounded at its edge), so no model spans the bracket: bisect.
             trial = 0.5 * (a + b)
-        elif ia != ib:  # Newton on the crossing of the two pieces active at the ends, from x
+        elif crossing:  # Newton on the crossing of the two pieces active at the ends, from x
             va, dva = _piece(k, px, off_term, ia)
             vb, dvb = _piece(k, px, off_term, ib)
             den = dva - dvb
@@ -154,6 +155,16 @@ def _refine(k, u, v, e, off_term, a, pa, b, pb):
             best_g, best_s = trial, st
         step = abs(trial - x)
         x, px = trial, pt
+        if crossing:
+            # At (or near) the crossing both pieces falling means the minimum lies beyond it,
+            # on the right-hand piece alone; both rising, before it, on the left-hand one.
+            slope_a, slope_b = _piece(k, pt, off_term, ia)[1], _piece(k, pt, off_term, ib)[1]
+            if slope_a < 0.0 and slope_b < 0.0:
+                a, pa, sa, da, ia = trial, pt, st, slope_b, ib
+                continue
+            if slope_a > 0.0 and slope_b > 0.0:
+                b, pb, sb, db, ib = trial, pt, st, slope_a, ia
+                continue
         if dt < 0.0:
             a, pa, sa, da, ia = trial, pt, st, dt, it
         elif dt > 0.0:
@@ -162,7 +173,62 @@ def _refine(k, u, v, e, off_term, a, pa, b, pb):
             break  # flat: the off-plane term, or an exact stationary point
         if step <= STEP_TOL_RAD or b - a <= STEP_TOL_RAD:
             break
-    return best_g, best_s
+    return best_g, best_s, ia, ib
+
+
+@njit(cache=True)
+def _refine_all(k, u, v, e, off_term, a, pa, ia, b, pb, ib):
+    """_refine, then the kinks it may have stepped over: when a third piece was active at
+    an end of [a, b], the crossing of that piece with the minimum's own may be a second
+    local minimum (a margin peaking between two kinks). Returns the best (pitch, score)."""
+    g, best, fa, fb = _refine(k, u, v, e, off_term, a, pa, b, pb)
+    if ia != fa and ia != fb and (ia >= OUTSIDE) == (fa >= OUTSIDE) and a < g:
+        cg, cs = _crossing(k, u, v, e, off_term, a, pa, g, _point(k, u, v, e, g), ia, fa)
+        if cs < best:
+            g, best = cg, cs
+    if ib != fb and ib != fa and (ib >= OUTSIDE) == (fb >= OUTSIDE) and g < b:
+        cg, cs = _crossing(k, u, v, e, off_term, g, _point(k, u, v, e, g), b, pb, fb, ib)
+        if cs < best:
+            g, best = cg, cs
+    return g, best
+
+
+@njit(cache=True)
+def _hidden_kink(k, prev, cur, i_prev, i_cur, d_prev, d_cur, off_term):
+    """Whether an interval whose end slopes do not change sign from - to + may still hold a
+    local minimum: where the piece active at its start, falling by its end, meets the one
+    active at its end, rising (a margin peaking inside the interval, then crossing another),
+    or the mirror case. Needs both ends on the same side of the annulus' edge."""
+    if i_prev == i_cur or (i_prev >= OUTSIDE) != (i_cur >= OUTSIDE):
+        return False
+    if d_prev >= 0.0 and d_cur > 0.0:
+        return _piece(k, cur, off_term, i_prev)[1] < 0.0
+    if d_prev < 0.0 and d_cur <= 0.0:
+        return _piece(k, prev, off_term, i_cur)[1] > 0.0
+    return False
+
+
+@njit(cache=True)
+def _crossing(k, u, v, e, off_term, a, pa, b, pb, p, q):
+    """The pitch in [a, b] where piece p (above at a) meets piece q (above at b), by Newton
+    on their difference kept inside a shrinking bracket; returns (pitch, score there)."""
+    x, px = a, pa
+    for _ in range(MAX_REFINE):
+        vp, dp = _piece(k, px, off_term, p)
+        vq, dq = _piece(k, px, off_term, q)
+        diff, slope = vp - vq, dp - dq
+        if diff > 0.0:
+            a = x
+        else:
+            b = x
+        trial = x - diff / slope if slope != 0.0 else 0.5 * (a + b)
+        if not (a < trial < b):
+            trial = 0.5 * (a + b)
+        step = abs(trial - x)
+        x, px = trial, _point(k, u, v, e, trial)
+        if step <= STEP_TOL_RAD or b - a <= STEP_TOL_RAD:
+            break
+    return x, _score(k, px, off_term)[0]
 
 
 @njit(cache=True)
@@ -172,7 +238,7 @@ def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s):
     towards both ends as (1 - cos) does: at the annulus' edge the elbow moves as the square
     root of the pitch, and in the warped parameter its speed is bounded."""
     prev = _point(k, u, v, e, a)
-    s_prev, d_prev, _ = _score(k, prev, off_term)
+    s_prev, d_prev, i_prev = _score(k, prev, off_term)
     if s_prev < best_s:
         best_g, best_s = a, s_prev
     g_prev = a
@@ -182,15 +248,19 @@ def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s):
             frac = 0.5 * (1.0 - math.cos(PI * frac))
         g = a + (b - a) * frac if j < n - 1 else b
         cur = _point(k, u, v, e, g)
-        s_cur, d_cur, _ = _score(k, cur, off_term)
+        s_cur, d_cur, i_cur = _score(k, cur, off_term)
         if s_cur < best_s:
             best_g, best_s = g, s_cur
         if d_prev < 0.0 and d_cur > 0.0:  # every local minimum is refined: no estimate of
             # its depth is safe (a joint's margin can plunge at the annulus' edge)
-            rg, rs = _refine(k, u, v, e, off_term, g_prev, prev, g, cur)
-            if rs < best_s:
-                best_g, best_s = rg, rs
-        prev, s_prev, d_prev, g_prev = cur, s_cur, d_cur, g
+            rg, rs = _refine_all(k, u, v, e, off_term, g_prev, prev, i_prev, g, cur, i_cur)
+        elif _hidden_kink(k, prev, cur, i_prev, i_cur, d_prev, d_cur, off_term):
+            rg, rs = _crossing(k, u, v, e, off_term, g_prev, prev, g, cur, i_prev, i_cur)
+        else:
+            rg, rs = g, np.inf
+        if rs < best_s:
+            best_g, best_s = rg, rs
+        prev, s_prev, d_prev, i_prev, g_prev = cur, s_cur, d_cur, i_cur, g
     return best_g, best_s
 
 
