@@ -102,6 +102,7 @@ class Geometry:
         k[[jit.BOUND_ELBOW_UP, jit.BOUND_ELBOW_DOWN]] = _elbow_bound(mid[2], half[2], 1.0), _elbow_bound(mid[2], half[2], -1.0)
         k[jit.OFFSET : jit.OFFSET + 4] = dh[:, 0]
         k[jit.LOWER : jit.LOWER + 4], k[jit.UPPER : jit.UPPER + 4] = arm.lower_rad, arm.upper_rad
+        k[jit.REACH_TOL] = REACH_TOL_M
         k[jit.DH : jit.DH + 20] = np.column_stack([dh[:, 0], dh[:, 1], dh[:, 2], np.cos(dh[:, 3]), np.sin(dh[:, 3])]).ravel()
         k.flags.writeable = False
         return cls(offsets=dh[:, 0].copy(), lo=lo, hi=hi, d1=float(dh[0, 1]), a1=float(dh[0, 2]), up=up,
@@ -119,22 +120,34 @@ def _elbow_bound(mid3: float, half3: float, elbow: float) -> float:
 def solve(arm: Arm, targets_m: np.ndarray, pitch_rad: np.ndarray | None = None) -> IKResult:
     """IK for (N, 3) targets; with (N,) tool pitches if given, else the pitch is searched."""
     geo = Geometry.of(arm)
-    targets, pitch = as_targets(targets_m, pitch_rad)
-    targets = np.ascontiguousarray(targets)
+    targets, pitch = _inputs(targets_m, pitch_rad)
     kernel = jit.solve_parallel if len(targets) >= PARALLEL_MIN_TARGETS else jit.solve_serial
     has_pitch = pitch is not None
-    q, tip, error, _ = kernel(geo.kernel, targets, pitch if has_pitch else _NO_PITCH, has_pitch)
-    reachable = error < REACH_TOL_M
-    if has_pitch or not reachable.all():
+    q, tip, error, reachable, inside, unreachable = kernel(geo.kernel, targets, pitch if has_pitch else _NO_PITCH, has_pitch)
+    if unreachable < 0:
+        raise ValueError("targets must be finite (no NaN or inf)")
+    if has_pitch or unreachable:
         result = make_result(arm, "analytic", targets, q, pitch)
         bad = np.flatnonzero(~result.reachable)
         if bad.size == 0:
             return result
         q[bad] = _nearest(arm, targets[bad], None if pitch is None else pitch[bad], q[bad])
         return make_result(arm, "analytic", targets, q, pitch)
-    # Every joint was clipped into its limits and every tip is within REACH_TOL_M of its target
-    # (the kernel's FK is Arm.fk's DH chain): make_result's verdict, without its ~40 numpy calls.
-    return IKResult("analytic", q, reachable, np.ones(len(q), dtype=bool), tip, error)
+    # The kernel judged as make_result does (its FK is Arm.fk's DH chain, the joints are clipped
+    # into the limits, reachable is a tip within REACH_TOL_M), without make_result's ~40 numpy
+    # calls: most of the time of a one-target call (tests/ik_net/test_ik_analytic.py).
+    return IKResult("analytic", q, reachable, inside, tip, error)
+
+
+def _inputs(targets_m, pitch_rad) -> tuple[np.ndarray, np.ndarray | None]:
+    """as_targets, with a shortcut for what a caller usually passes: a float64 (N, 3) array
+    and no pitch (the kernel checks that the targets are finite). C-contiguous for numba."""
+    if (pitch_rad is None and type(targets_m) is np.ndarray and targets_m.dtype == np.float64
+            and targets_m.ndim == 2 and targets_m.shape[1] == 3):
+        targets, pitch = targets_m, None
+    else:
+        targets, pitch = as_targets(targets_m, pitch_rad)
+    return (targets if targets.flags.c_contiguous else np.ascontiguousarray(targets)), pitch
 
 
 @lru_cache(maxsize=8)

@@ -26,8 +26,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-ARC_POINTS_PER_RAD = 6.0  # coarse scan of each arc of pitches keeping the wrist in reach
-ARC_MIN_POINTS = 8
+ARC_POINTS_PER_RAD = 4.0  # coarse scan of each arc of pitches keeping the wrist in reach
+ARC_MIN_POINTS = 6
 EDGE_IN_RAD = 1e-9
 SCAN_POINTS = 24  # coarse scan of the whole pitch range, for unreachable targets only
 MAX_REFINE = 60  # Newton / secant / bisection steps per interval (about 5 are typical)
@@ -46,19 +46,27 @@ OFFSET = 21  # OFFSET + j: DH theta offset of joint j (21..24)
 LOWER = 25  # joint limits, joint-value space (25..28, 29..32)
 UPPER = 29
 DH = 33  # DH + 5 j + (0..4): theta offset, d, a, cos alpha, sin alpha of joint j
-N_CONSTANTS = DH + 20
+REACH_TOL = DH + 20  # ik_result.REACH_TOL_M
+N_CONSTANTS = REACH_TOL + 1
 
 # Active pieces: 0..5 the pitch joints' (see _piece), 6 the reach shortfall, 7 off-plane; + OUTSIDE
 # when the wrist is out of the annulus (the elbow clipped straight or folded: other functions).
 REACH_PIECE = 6
 OFF_PIECE = 7
 OUTSIDE = 8
+WORK_SIZE = 28  # solve_one's scratch
 
 
 @njit(cache=True, inline="always")
 def _wrap(a):
     """wrap_angle: into (-pi, pi], as ik_result.wrap_angle computes it."""
     return PI - (PI - a) % TWO_PI
+
+
+@njit(cache=True, inline="always")
+def _wrap_fast(a):
+    """_wrap to rounding (a floor, not Python's float modulo: the search's inner loop)."""
+    return a - TWO_PI * math.floor((a + PI) / TWO_PI)
 
 
 @njit(cache=True)
@@ -75,7 +83,9 @@ def _point(k, u, v, e, g):
     cos3 = min(max(cos3, -1.0), 1.0)
     sin3 = math.sqrt(1.0 - cos3 * cos3)
     t3 = e * math.acos(cos3)
-    t2 = math.atan2(wv, wu) - math.atan2(l3 * e * sin3, l2 + l3 * cos3)
+    # t2 = atan2(wrist) - atan2(L3 sin t3, L2 + L3 cos t3): one atan2 of the rotated wrist
+    ex, ey = l2 + l3 * cos3, l3 * e * sin3
+    t2 = math.atan2(wv * ex - wu * ey, wu * ex + wv * ey)
     t4 = g - t2 - t3
     dd2 = 2.0 * l4 * (wu * s - wv * c)
     dalpha = -l4 * (wu * c + wv * s) / d2 if d2 > 0.0 else 0.0
@@ -84,9 +94,9 @@ def _point(k, u, v, e, g):
         dt3 = -e * dd2 / (2.0 * l2 * l3 * sin3)
     dt2 = dalpha - (l3 * l3 + l2 * l3 * cos3) / d2 * dt3 if d2 > 0.0 else 0.0
     dt4 = 1.0 - dt2 - dt3
-    dev2 = _wrap(t2 - k[MID + 1])
-    dev3 = _wrap(t3 - k[MID + 2])
-    dev4 = _wrap(t4 - k[MID + 3])
+    dev2 = _wrap_fast(t2 - k[MID + 1])
+    dev3 = _wrap_fast(t3 - k[MID + 2])
+    dev4 = _wrap_fast(t4 - k[MID + 3])
     dist = math.sqrt(d2)
     over, under = dist - (l2 + l3), abs(l2 - l3) - dist
     reach, dreach = -np.inf, 0.0
@@ -134,6 +144,7 @@ def _refine(k, u, v, e, off_term, a, pa, b, pb):
     sb, db, ib = _score(k, pb, off_term)
     best_g, best_s = (a, sa) if sa <= sb else (b, sb)
     x, px = (a, pa) if sa <= sb else (b, pb)
+    last_side = 0  # which end the last step replaced: -1 a, +1 b (for the Illinois rule)
     for _ in range(MAX_REFINE):
         crossing = ia != ib and (ia >= OUTSIDE) == (ib >= OUTSIDE)
         if (ia >= OUTSIDE) != (ib >= OUTSIDE):
@@ -147,6 +158,8 @@ def _refine(k, u, v, e, off_term, a, pa, b, pb):
             trial = x - (va - vb) / den if den != 0.0 else 0.5 * (a + b)
         else:  # one smooth piece: secant on its slope
             trial = a - da * (b - a) / (db - da) if db != da else 0.5 * (a + b)
+        if abs(trial - x) <= STEP_TOL_RAD:
+            break  # converged (x may be the bracket's end: no bisection then)
         if not (a < trial < b):
             trial = 0.5 * (a + b)
         pt = _point(k, u, v, e, trial)
@@ -165,12 +178,19 @@ def _refine(k, u, v, e, off_term, a, pa, b, pb):
             if slope_a > 0.0 and slope_b > 0.0:
                 b, pb, sb, db, ib = trial, pt, st, slope_a, ia
                 continue
+        side = -1 if dt < 0.0 else 1
         if dt < 0.0:
             a, pa, sa, da, ia = trial, pt, st, dt, it
         elif dt > 0.0:
             b, pb, sb, db, ib = trial, pt, st, dt, it
         else:
             break  # flat: the off-plane term, or an exact stationary point
+        if side == last_side and ia == ib:  # Illinois: the secant would creep from one side
+            if side < 0:
+                db *= 0.5
+            else:
+                da *= 0.5
+        last_side = side
         if step <= STEP_TOL_RAD or b - a <= STEP_TOL_RAD:
             break
     return best_g, best_s, ia, ib
@@ -222,12 +242,11 @@ def _crossing(k, u, v, e, off_term, a, pa, b, pb, p, q):
         else:
             b = x
         trial = x - diff / slope if slope != 0.0 else 0.5 * (a + b)
+        if abs(trial - x) <= STEP_TOL_RAD or b - a <= STEP_TOL_RAD:
+            break  # converged (the bracket's end may be x itself: no bisection then)
         if not (a < trial < b):
             trial = 0.5 * (a + b)
-        step = abs(trial - x)
         x, px = trial, _point(k, u, v, e, trial)
-        if step <= STEP_TOL_RAD or b - a <= STEP_TOL_RAD:
-            break
     return x, _score(k, px, off_term)[0]
 
 
@@ -335,45 +354,46 @@ def _branch_score(k, u, v, e, off_term, g):
 
 
 @njit(cache=True)
-def solve_one(k, x, y, z, pitch, has_pitch, theta):
-    """Best DH angles over the 4 (yaw, elbow) branches into theta[0:4]; returns the score.
+def solve_one(k, x, y, z, pitch, has_pitch, work):
+    """Best DH angles over the 4 (yaw, elbow) branches into work[0:4]; returns the score.
     Branch order and tie rule as the numpy solver: yaw towards the target first, elbow +1
     first; the branch with the lowest score bound is searched first, then every branch whose
-    bound does not exceed the best score found."""
+    bound does not exceed the best score found. work: scratch of WORK_SIZE floats."""
     phi = math.atan2(y, x)
     centre = 0.5 * (k[YAW_LO] + k[YAW_HI])
-    us = np.empty(4)
-    offs = np.empty(4)
-    yaws = np.empty(4)
-    bounds = np.empty(4)
-    elbows = (1.0, -1.0, 1.0, -1.0)
+    yaws, us, offs, bounds = work[4:8], work[8:12], work[12:16], work[16:20]
+    scores, gammas = work[20:24], work[24:28]
     v = (z - k[D1]) * k[UP]
-    for b in range(2):
-        yaw = min(max(centre + _wrap(phi + b * PI - centre), k[YAW_LO]), k[YAW_HI])
-        c, s = math.cos(yaw), math.sin(yaw)
-        u = c * x + s * y - k[A1]
-        off = abs(-s * x + c * y)
-        off_bound = off * k[SCALE] if off > OFF_PLANE_TOL_M else -np.inf
-        for el in range(2):
-            j = 2 * b + el
-            yaws[j], us[j], offs[j] = yaw, u, off_bound
-            bounds[j] = max(off_bound, k[BOUND_ELBOW_UP] if el == 0 else k[BOUND_ELBOW_DOWN])
-    scores = np.full(4, np.inf)
-    gammas = np.zeros(4)
+    for j in range(4):
+        if j % 2 == 0:  # a yaw branch: towards the target, then away (the tip behind the base)
+            yaw = min(max(centre + _wrap(phi + (j // 2) * PI - centre), k[YAW_LO]), k[YAW_HI])
+            c, s = math.cos(yaw), math.sin(yaw)
+            u = c * x + s * y - k[A1]
+            off = abs(-s * x + c * y)
+            off_bound = off * k[SCALE] if off > OFF_PLANE_TOL_M else -np.inf
+        yaws[j], us[j], offs[j] = yaw, u, off_bound
+        bounds[j] = max(off_bound, k[BOUND_ELBOW_UP] if j % 2 == 0 else k[BOUND_ELBOW_DOWN])
+        scores[j], gammas[j] = np.inf, 0.0
     if has_pitch:
         for j in range(4):
             gammas[j] = pitch * k[UP]
-            scores[j] = _branch_score(k, us[j], v, elbows[j], offs[j], gammas[j])
+            scores[j] = _branch_score(k, us[j], v, _elbow(j), offs[j], gammas[j])
     else:
         first = np.argmin(bounds)
-        gammas[first], scores[first] = search_pitch(k, us[first], v, elbows[first], offs[first])
+        gammas[first], scores[first] = search_pitch(k, us[first], v, _elbow(first), offs[first])
         for j in range(4):
             if j != first and bounds[j] <= scores[first]:
-                gammas[j], scores[j] = search_pitch(k, us[j], v, elbows[j], offs[j])
+                gammas[j], scores[j] = search_pitch(k, us[j], v, _elbow(j), offs[j])
     best = np.argmin(scores)
-    t2, t3, t4 = _planar(k, us[best], v, elbows[best], gammas[best])
-    theta[0], theta[1], theta[2], theta[3] = yaws[best], t2, t3, t4
+    t2, t3, t4 = _planar(k, us[best], v, _elbow(best), gammas[best])
+    work[0], work[1], work[2], work[3] = yaws[best], t2, t3, t4
     return scores[best]
+
+
+@njit(cache=True, inline="always")
+def _elbow(branch):
+    """Elbow sign of a branch: +1 for branches 0 and 2, -1 for 1 and 3."""
+    return 1.0 if branch % 2 == 0 else -1.0
 
 
 @njit(cache=True)
@@ -402,32 +422,50 @@ def fk_tip(k, q, tip):
 
 
 @njit(cache=True)
-def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, score):
-    theta = np.empty(4)
+def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work):
     p = pitch[row] if has_pitch else 0.0
-    score[row] = solve_one(k, targets[row, 0], targets[row, 1], targets[row, 2], p, has_pitch, theta)
+    solve_one(k, targets[row, 0], targets[row, 1], targets[row, 2], p, has_pitch, work)
     for j in range(4):
-        q[row, j] = min(max(theta[j] - k[OFFSET + j], k[LOWER + j]), k[UPPER + j])
+        q[row, j] = min(max(work[j] - k[OFFSET + j], k[LOWER + j]), k[UPPER + j])
     fk_tip(k, q[row], tip[row])
     dx, dy, dz = tip[row, 0] - targets[row, 0], tip[row, 1] - targets[row, 1], tip[row, 2] - targets[row, 2]
     error[row] = math.sqrt(dx * dx + dy * dy + dz * dz)
+    reachable[row] = error[row] < k[REACH_TOL]  # the joints are inside their limits: clipped
+
+
+@njit(cache=True)
+def _outputs(targets):
+    """Joints (n, 4), tips (n, 3), tip errors (n,), reachable (n,), within limits (n,: all
+    True, the joints being clipped into them), and whether every target is finite."""
+    n = targets.shape[0]
+    finite = True
+    for row in range(n):
+        for c in range(3):
+            finite &= math.isfinite(targets[row, c])
+    out = (np.empty((n, 4)), np.empty((n, 3)), np.empty(n), np.empty(n, dtype=np.bool_),
+           np.ones(n, dtype=np.bool_))
+    return out, finite
 
 
 @njit(cache=True)
 def solve_serial(k, targets, pitch, has_pitch):
-    """(joints (n, 4), tips (n, 3), tip errors (n,), scores (n,)), one target after another."""
-    n = targets.shape[0]
-    q, tip, error, score = np.empty((n, 4)), np.empty((n, 3)), np.empty(n), np.empty(n)
-    for row in range(n):
-        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, score)
-    return q, tip, error, score
+    """(joints, tips, tip errors, reachable, within limits, how many are unreachable), one
+    target after another; nothing is solved, and the count is -1, when a target is not finite."""
+    (q, tip, error, reachable, inside), finite = _outputs(targets)
+    if not finite:
+        return q, tip, error, reachable, inside, -1
+    work = np.empty(WORK_SIZE)
+    for row in range(targets.shape[0]):
+        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
+    return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)
 
 
 @njit(cache=True, parallel=True)
 def solve_parallel(k, targets, pitch, has_pitch):
     """solve_serial, the targets shared among numba's threads."""
-    n = targets.shape[0]
-    q, tip, error, score = np.empty((n, 4)), np.empty((n, 3)), np.empty(n), np.empty(n)
-    for row in prange(n):
-        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, score)
-    return q, tip, error, score
+    (q, tip, error, reachable, inside), finite = _outputs(targets)
+    if not finite:
+        return q, tip, error, reachable, inside, -1
+    for row in prange(targets.shape[0]):
+        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, np.empty(WORK_SIZE))
+    return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)
