@@ -20,13 +20,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from ik_net import ik_dls_jit as jit
 from ik_net.arm import Arm
-from ik_net.ik_result import IKResult, as_targets, make_result, tool_pitch_rad, wrap_angle
+from ik_net.ik_result import (
+    REACH_TOL_M,
+    IKResult,
+    as_targets,
+    make_result,
+    wrap_angle,
+)
 
 PITCH_WEIGHT_M = 0.1  # metres of residual per radian of pitch error
 MAX_STEP_RAD = 0.5
 STOP_ERR_M = 1e-10  # a target is done when its residual norm drops below this
 RESTART_ROUNDS = (8, 32)  # random seeds per unsolved target, round by round
+PARALLEL_MIN_ROWS = 256  # below this, starting numba's threads costs more than they save
+_CONSTANTS_CACHE_ARMS = 16
+_CONSTANTS: dict[int, tuple[Arm, np.ndarray]] = {}  # id(arm) -> (arm, its kernel constants)
+_NO_PITCH = np.empty(0)
 
 
 def solve(
@@ -39,22 +50,43 @@ def solve(
     seed: int = 0,
 ) -> IKResult:
     """Solve IK for (N, 3) targets (and optional (N,) tool pitches) with restarts."""
-    targets, pitch = as_targets(targets_m, pitch_rad)
+    targets, pitch = lean_targets(targets_m, pitch_rad)
     n = len(targets)
-    seeds = azimuth_seeds(arm, targets)  # (2N, dof): branch 0 for all, then branch 1
-    idx = np.concatenate([np.arange(n), np.arange(n)])
-    q, res = run(arm, targets[idx], None if pitch is None else pitch[idx], seeds, max_iter)
-    best_q, best_res = _keep_best(n, idx, q, res, np.zeros((n, arm.dof)), np.full(n, np.inf))
-    rng = np.random.default_rng(seed)
+    has_pitch = pitch is not None
+    kernel = jit.solve_parallel if n >= PARALLEL_MIN_ROWS else jit.solve_serial
+    # The azimuth seeds' round (see azimuth_seeds), compiled: a descent from each, the best kept.
+    best_q, best_res, tip, error, reachable, inside = kernel(
+        kernel_constants(arm), targets, pitch if has_pitch else _NO_PITCH, has_pitch, PITCH_WEIGHT_M,
+        max_iter, STOP_ERR_M, REACH_TOL_M)
+    restarted = False
     for count in rounds:
         todo = np.flatnonzero(best_res > STOP_ERR_M * 10)
         if todo.size == 0:
             break
+        if not restarted:  # built only when needed: default_rng costs more than a solve
+            rng = np.random.default_rng(seed)
+        restarted = True
         idx = np.repeat(todo, count)
         seeds = rng.uniform(arm.lower_rad, arm.upper_rad, size=(idx.size, arm.dof))
         q, res = run(arm, targets[idx], None if pitch is None else pitch[idx], seeds, max_iter)
         best_q, best_res = _keep_best(n, idx, q, res, best_q, best_res)
-    return make_result(arm, "dls", targets, best_q, pitch)
+    if restarted or has_pitch:
+        return make_result(arm, "dls", targets, best_q, pitch)
+    # The kernel judged as make_result does (its FK is Arm.fk's DH chain, the joints are kept
+    # inside the limits, reachable is a tip within REACH_TOL_M), without make_result's ~40
+    # numpy calls: most of the time of a one-target call (tests/ik_net/test_ik_dls.py).
+    return IKResult("dls", best_q, reachable, inside, tip, error)
+
+
+def lean_targets(targets_m, pitch_rad) -> tuple[np.ndarray, np.ndarray | None]:
+    """as_targets, with a shortcut for what a caller usually passes: a finite float64 (N, 3)
+    array and no pitch. C-contiguous, as numba wants it."""
+    if (pitch_rad is None and type(targets_m) is np.ndarray and targets_m.dtype == np.float64
+            and targets_m.ndim == 2 and targets_m.shape[1] == 3 and np.isfinite(targets_m).all()):
+        targets, pitch = targets_m, None
+    else:
+        targets, pitch = as_targets(targets_m, pitch_rad)
+    return (targets if targets.flags.c_contiguous else np.ascontiguousarray(targets)), pitch
 
 
 def azimuth_seeds(arm: Arm, targets: np.ndarray) -> np.ndarray:
@@ -98,79 +130,35 @@ def run(
     freeze_at_limits: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One DLS descent per row from q0, inside the limits. Returns (q, residual norm).
+    The loop is compiled (ik_net.ik_dls_jit); rows are independent.
 
     ``freeze_at_limits=False`` is plain clamping, kept to show (in the tests) why it sticks.
     """
-    lo, hi = arm.lower_rad, arm.upper_rad
-    q = np.clip(np.asarray(q0, dtype=float), lo, hi)
-    err, jac = _residual(arm, targets, pitch, q, with_jacobian=True)
-    res = _norm(err)
-    # The loop works on the rows still descending, packed (no fancy indexing per step);
-    # a row leaves the pack, its q and residual written back, when it is done.
-    rows = np.flatnonzero(res > STOP_ERR_M)
-    a_q, a_err, a_jac, a_res = q[rows], err[rows], jac[rows], res[rows]
-    a_tgt, a_pitch = targets[rows], None if pitch is None else pitch[rows]
-    lam2 = np.full(rows.size, 1e-4)  # lambda^2 in m^2; J entries are ~0.1..0.3 m
-    for _ in range(max_iter):
-        if rows.size == 0:
-            break
-        dq = _limited_step(a_jac, a_err, lam2, a_q, lo, hi, freeze_at_limits)
-        trial = np.minimum(np.maximum(a_q + dq, lo), hi)
-        t_err, t_jac = _residual(arm, a_tgt, a_pitch, trial, True)
-        t_res = _norm(t_err)
-        ok = t_res < a_res
-        a_q = np.where(ok[:, None], trial, a_q)
-        a_err = np.where(ok[:, None], t_err, a_err)
-        a_jac = np.where(ok[:, None, None], t_jac, a_jac)
-        a_res = np.where(ok, t_res, a_res)
-        lam2 = np.where(ok, np.maximum(lam2 * 0.25, 1e-12), lam2 * 16.0)
-        # Stop rows that are done, or whose damping says no step helps any more (a limit or
-        # the workspace boundary: a local minimum of the error inside the limits).
-        going = (a_res > STOP_ERR_M) & (lam2 < 1e4)
-        if not going.all():
-            q[rows], res[rows] = a_q, a_res
-            keep = np.flatnonzero(going)
-            rows, a_q, a_err, a_jac, a_res, lam2 = rows[keep], a_q[keep], a_err[keep], a_jac[keep], a_res[keep], lam2[keep]
-            a_tgt, a_pitch = a_tgt[keep], None if a_pitch is None else a_pitch[keep]
-    q[rows], res[rows] = a_q, a_res
-    return q, res
+    targets = np.ascontiguousarray(targets, dtype=float)
+    q0 = np.ascontiguousarray(q0, dtype=float)
+    has_pitch = pitch is not None
+    pitch = np.ascontiguousarray(pitch, dtype=float) if has_pitch else _NO_PITCH
+    kernel = jit.run_parallel if len(targets) >= PARALLEL_MIN_ROWS else jit.run_serial
+    return kernel(kernel_constants(arm), targets, pitch, has_pitch, PITCH_WEIGHT_M, q0, max_iter,
+                  STOP_ERR_M, freeze_at_limits)
 
 
-def _norm(err: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.einsum("ij,ij->i", err, err))
-
-
-def _limited_step(jac, err, lam2, q, lo, hi, freeze: bool = True, eps: float = 1e-12) -> np.ndarray:
-    """DLS step that freezes every joint at a limit whose step would push it outward."""
-    free = np.ones(q.shape, dtype=bool)
-    at_lo, at_hi = q <= lo + eps, q >= hi - eps
-    m = jac.shape[1]
-    for _ in range(q.shape[1] + 1):  # freezing only grows: at most dof re-solves
-        jf = jac * free[:, None, :]
-        jft = np.swapaxes(jf, 1, 2)
-        a = jf @ jft + lam2[:, None, None] * np.eye(m)
-        dq = (jft @ np.linalg.solve(a, err[..., None]))[..., 0]
-        push_out = free & ((at_lo & (dq < 0)) | (at_hi & (dq > 0)))
-        if not freeze or not push_out.any():
-            break
-        free &= ~push_out
-    # Cap the step so the linearisation stays meaningful far from the target.
-    big = np.max(np.abs(dq), axis=1, keepdims=True)
-    return dq * np.minimum(1.0, MAX_STEP_RAD / np.maximum(big, 1e-300))
-
-
-def _residual(arm, targets, pitch, q, with_jacobian=False):
-    """Residual rows (position in m, then weighted pitch) and, if asked, their Jacobian."""
-    if with_jacobian:
-        tip, jac = arm.fk_jacobian(q)
-    else:
-        tip, jac = arm.fk(q), None
-    err = targets - tip
-    if pitch is not None:
-        e_pitch = PITCH_WEIGHT_M * wrap_angle(pitch - tool_pitch_rad(arm, q))
-        err = np.concatenate([err, e_pitch[:, None]], axis=1)
-        if with_jacobian:
-            row = np.zeros((len(q), 1, arm.dof))
-            row[:, 0, 1:] = PITCH_WEIGHT_M * (np.sign(np.sin(arm.dh[0, 3])) or 1.0)
-            jac = np.concatenate([jac, row], axis=1)
-    return err, jac
+def kernel_constants(arm: Arm) -> np.ndarray:
+    """The arm as ik_dls_jit's constant vector, built once per Arm object."""
+    hit = _CONSTANTS.get(id(arm))
+    if hit is not None and hit[0] is arm:
+        return hit[1]
+    if arm.dof != jit.DOF:
+        raise ValueError(f"{arm.source}: the DLS kernel needs {jit.DOF} joints, arm has {arm.dof}")
+    dh = arm.dh
+    k = np.zeros(jit.N_CONSTANTS)
+    k[jit.DH : jit.DH + 20] = np.column_stack([dh[:, 0], dh[:, 1], dh[:, 2], np.cos(dh[:, 3]), np.sin(dh[:, 3])]).ravel()
+    k[jit.LOWER : jit.LOWER + 4], k[jit.UPPER : jit.UPPER + 4] = arm.lower_rad, arm.upper_rad
+    k[jit.PITCH_SIGN] = np.sign(np.sin(dh[0, 3])) or 1.0  # as tool_pitch_rad
+    k[jit.PITCH_OFFSET] = np.sum(dh[1:, 0])
+    k[jit.MAX_STEP] = MAX_STEP_RAD
+    k.flags.writeable = False
+    if len(_CONSTANTS) >= _CONSTANTS_CACHE_ARMS:
+        _CONSTANTS.clear()
+    _CONSTANTS[id(arm)] = (arm, k)
+    return k
