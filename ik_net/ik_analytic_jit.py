@@ -55,15 +55,16 @@ REACH_PIECE = 6
 OFF_PIECE = 7
 OUTSIDE = 8
 WORK_SIZE = 28  # solve_one's scratch
+PARALLEL_CHUNKS = 64  # rows are shared among threads in this many chunks
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wrap(a):
     """wrap_angle: into (-pi, pi], as ik_result.wrap_angle computes it."""
     return PI - (PI - a) % TWO_PI
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wrap_fast(a):
     """_wrap to rounding (a floor, not Python's float modulo: the search's inner loop)."""
     return a - TWO_PI * math.floor((a + PI) / TWO_PI)
@@ -108,7 +109,7 @@ def _point(k, u, v, e, g):
     return dev2, dev3, dev4, dt2, dt3, dt4, reach, dreach, 0.0 if inside else 1.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _piece(k, p, off_term, piece):
     """Value and slope of one piece at a point p (a _point tuple). Pieces 2 (i - 1) + (0, 1)
     are +dev_i - half_i and -dev_i - half_i of pitch joint i = 1..3."""
@@ -390,7 +391,7 @@ def solve_one(k, x, y, z, pitch, has_pitch, work):
     return scores[best]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _elbow(branch):
     """Elbow sign of a branch: +1 for branches 0 and 2, -1 for 1 and 3."""
     return 1.0 if branch % 2 == 0 else -1.0
@@ -466,6 +467,10 @@ def solve_parallel(k, targets, pitch, has_pitch):
     (q, tip, error, reachable, inside), finite = _outputs(targets)
     if not finite:
         return q, tip, error, reachable, inside, -1
-    for row in prange(targets.shape[0]):
-        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, np.empty(WORK_SIZE))
+    n = targets.shape[0]
+    chunks = min(n, PARALLEL_CHUNKS)
+    for chunk in prange(chunks):  # one scratch per chunk of rows, not per row
+        work = np.empty(WORK_SIZE)
+        for row in range(chunk * n // chunks, (chunk + 1) * n // chunks):
+            _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
     return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)

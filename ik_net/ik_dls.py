@@ -34,7 +34,6 @@ PITCH_WEIGHT_M = 0.1  # metres of residual per radian of pitch error
 MAX_STEP_RAD = 0.5
 STOP_ERR_M = 1e-10  # a target is done when its residual norm drops below this
 RESTART_ROUNDS = (8, 32)  # random seeds per unsolved target, round by round
-PARALLEL_MIN_ROWS = 256  # below this, starting numba's threads costs more than they save
 _CONSTANTS_CACHE_ARMS = 16
 _CONSTANTS: dict[int, tuple[Arm, np.ndarray]] = {}  # id(arm) -> (arm, its kernel constants)
 _NO_PITCH = np.empty(0)
@@ -53,9 +52,8 @@ def solve(
     targets, pitch = lean_targets(targets_m, pitch_rad)
     n = len(targets)
     has_pitch = pitch is not None
-    kernel = jit.solve_parallel if n >= PARALLEL_MIN_ROWS else jit.solve_serial
     # The azimuth seeds' round (see azimuth_seeds), compiled: a descent from each, the best kept.
-    best_q, best_res, tip, error, reachable, inside = kernel(
+    best_q, best_res, tip, error, reachable, inside = jit.solve_serial(
         kernel_constants(arm), targets, pitch if has_pitch else _NO_PITCH, has_pitch, PITCH_WEIGHT_M,
         max_iter, STOP_ERR_M, REACH_TOL_M)
     restarted = False
@@ -138,8 +136,7 @@ def run(
     q0 = np.ascontiguousarray(q0, dtype=float)
     has_pitch = pitch is not None
     pitch = np.ascontiguousarray(pitch, dtype=float) if has_pitch else _NO_PITCH
-    kernel = jit.run_parallel if len(targets) >= PARALLEL_MIN_ROWS else jit.run_serial
-    return kernel(kernel_constants(arm), targets, pitch, has_pitch, PITCH_WEIGHT_M, q0, max_iter,
+    return jit.run_serial(kernel_constants(arm), targets, pitch, has_pitch, PITCH_WEIGHT_M, q0, max_iter,
                   STOP_ERR_M, freeze_at_limits)
 
 

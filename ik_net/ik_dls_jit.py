@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 # Layout of the per-arm constant vector (built by ik_dls.kernel_constants).
 DH = 0  # DH + 5 j + (0..4): theta offset, d, a, cos alpha, sin alpha of joint j
@@ -195,16 +195,6 @@ def run_serial(k, targets, pitch, has_pitch, weight, q0, max_iter, stop_err, fre
     return q, res
 
 
-@njit(cache=True, parallel=True)
-def run_parallel(k, targets, pitch, has_pitch, weight, q0, max_iter, stop_err, freeze):
-    """run_serial, the rows shared among numba's threads."""
-    n = targets.shape[0]
-    q, res = np.empty((n, DOF)), np.empty(n)
-    for row in prange(n):
-        _run_row(k, targets, pitch, has_pitch, weight, q0, max_iter, stop_err, freeze, row, q, res)
-    return q, res
-
-
 @njit(cache=True)
 def _wrap(a):
     """ik_result.wrap_angle: into (-pi, pi]."""
@@ -244,17 +234,9 @@ def _solve_outputs(n):
 @njit(cache=True)
 def solve_serial(k, targets, pitch, has_pitch, weight, max_iter, stop_err, reach_tol):
     """(q, residual norms, tips, tip errors, reachable, within limits: all True, the joints
-    being clipped into them) of _solve_row for every target, one after another."""
+    being clipped into them) of _solve_row for every target, one after another (no parallel
+    twin: it would double the first call's compile time, and no figure asks for it)."""
     q, res, tip, error, reachable, inside = _solve_outputs(targets.shape[0])
     for row in range(targets.shape[0]):
-        _solve_row(k, targets, pitch, has_pitch, weight, max_iter, stop_err, reach_tol, row, q, res, tip, error, reachable)
-    return q, res, tip, error, reachable, inside
-
-
-@njit(cache=True, parallel=True)
-def solve_parallel(k, targets, pitch, has_pitch, weight, max_iter, stop_err, reach_tol):
-    """solve_serial, the targets shared among numba's threads."""
-    q, res, tip, error, reachable, inside = _solve_outputs(targets.shape[0])
-    for row in prange(targets.shape[0]):
         _solve_row(k, targets, pitch, has_pitch, weight, max_iter, stop_err, reach_tol, row, q, res, tip, error, reachable)
     return q, res, tip, error, reachable, inside
