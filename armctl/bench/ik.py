@@ -114,12 +114,21 @@ def _registry_engine(arm, name: str, key: str, label: str, note: str = "", max_p
     )
 
 
+def _compiled_engine(arm, name: str, label: str, note: str) -> Engine:
+    """A registry engine whose kernels numba compiles on first use (then cached on disk): the
+    probe call pays that outside the timings, and the note says how long it took."""
+    t0 = time.perf_counter()
+    eng = _registry_engine(arm, name, name, label, note)
+    eng.note += f"; numba, first call {time.perf_counter() - t0:.1f} s (compile or cache load, untimed)"
+    return eng
+
+
 def engine_analytic(arm, cfg: IkConfig) -> Engine:
-    return _registry_engine(arm, "analytic", "analytic", "analytic (ik_net, float64)", "closed form, pitch searched")
+    return _compiled_engine(arm, "analytic", "analytic (ik_net, float64)", "closed form, pitch searched")
 
 
 def engine_dls(arm, cfg: IkConfig) -> Engine:
-    return _registry_engine(arm, "dls", "dls", "dls (ik_net, float64)", "limit freezing + restarts")
+    return _compiled_engine(arm, "dls", "dls (ik_net, float64)", "limit freezing + restarts")
 
 
 def _lean_fk_jacobian(dh: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ from conftest import PAPER_DESIRED_MM, STRICT_UNREACHABLE_MM, random_reachable
 
 from ik_net import ik_analytic
 from ik_net.arm import load_arm
-from ik_net.ik_result import REACH_TOL_M, tool_pitch_rad
+from ik_net.ik_result import REACH_TOL_M, make_result, tool_pitch_rad
 
 
 @pytest.mark.parametrize("arm_name", ["paper4dof", "paper4dof-strict"])
@@ -109,3 +109,39 @@ def test_unsupported_structure_is_a_clear_error(tmp_path, offset_arm):
     twisted = replace(offset_arm, joints=tuple(joints), source="twisted.toml")
     with pytest.raises(ik_analytic.AnalyticIKError, match="twisted.toml: analytic IK needs d_m = 0"):
         ik_analytic.solve(twisted, [[0.1, 0.0, 0.1]])
+
+
+@pytest.mark.parametrize("n", [1, 300])  # the one-target (serial) and the batch (parallel) kernels
+@pytest.mark.parametrize("some_out_of_reach", [False, True])  # True: the make_result path
+def test_kernel_verdict_is_make_results(arm, n, some_out_of_reach):
+    q, targets = random_reachable(arm, n=n, seed=21)
+    if some_out_of_reach:
+        targets[1::7] *= 3.0
+    res = ik_analytic.solve(arm, targets)
+    assert res.reachable.all() != (some_out_of_reach and n > 1)
+    judged = make_result(arm, "analytic", targets, res.joints_rad)
+    np.testing.assert_array_equal(res.reachable, judged.reachable)
+    np.testing.assert_array_equal(res.within_limits, judged.within_limits)
+    np.testing.assert_allclose(res.position_m, judged.position_m, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(res.error_m, judged.error_m, rtol=0, atol=1e-15)
+    one = ik_analytic.solve(arm, targets[:1].copy())
+    np.testing.assert_array_equal(one.joints_rad, res.joints_rad[:1])
+
+
+def test_any_array_like_input_gives_the_same_joints(arm):
+    _, targets = random_reachable(arm, n=40, seed=22)
+    ref = ik_analytic.solve(arm, targets).joints_rad
+    np.testing.assert_array_equal(ik_analytic.solve(arm, targets.tolist()).joints_rad, ref)
+    np.testing.assert_array_equal(ik_analytic.solve(arm, np.asfortranarray(targets)).joints_rad, ref)
+    np.testing.assert_array_equal(ik_analytic.solve(arm, targets[0]).joints_rad, ref[:1])
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_target_is_a_value_error(arm, bad):
+    for n in (1, 300):
+        targets = np.full((n, 3), 0.1)
+        targets[-1, 1] = bad
+        with pytest.raises(ValueError, match="finite"):
+            ik_analytic.solve(arm, targets)
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        ik_analytic.solve(arm, np.zeros((2, 2)))
