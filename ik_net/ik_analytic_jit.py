@@ -26,6 +26,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
+# Compiled once and cached on disk (__pycache__); a division by zero gives inf / nan (which the
+# code guards against) instead of Python's check-and-raise on every division.
+JIT = {"cache": True, "error_model": "numpy"}
+
 ARC_POINTS_PER_RAD = 4.0  # coarse scan of each arc of pitches keeping the wrist in reach
 ARC_MIN_POINTS = 6
 EDGE_IN_RAD = 1e-9
@@ -58,19 +62,19 @@ WORK_SIZE = 28  # solve_one's scratch
 PARALLEL_CHUNKS = 64  # rows are shared among threads in this many chunks
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _wrap(a):
     """wrap_angle: into (-pi, pi], as ik_result.wrap_angle computes it."""
     return PI - (PI - a) % TWO_PI
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _wrap_fast(a):
     """_wrap to rounding (a floor, not Python's float modulo: the search's inner loop)."""
     return a - TWO_PI * math.floor((a + PI) / TWO_PI)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _point(k, u, v, e, g):
     """Everything the search needs at one pitch: the pitch joints' deviations from the
     middle of their ranges (dev2, dev3, dev4), their slopes, the reach piece and its slope."""
@@ -109,7 +113,7 @@ def _point(k, u, v, e, g):
     return dev2, dev3, dev4, dt2, dt3, dt4, reach, dreach, 0.0 if inside else 1.0
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _piece(k, p, off_term, piece):
     """Value and slope of one piece at a point p (a _point tuple). Pieces 2 (i - 1) + (0, 1)
     are +dev_i - half_i and -dev_i - half_i of pitch joint i = 1..3."""
@@ -123,7 +127,7 @@ def _piece(k, p, off_term, piece):
     return sign * p[joint] - k[HALF + 1 + joint], sign * p[3 + joint]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _score(k, p, off_term):
     """(score, its slope, active piece) at a point: the upper envelope of the pieces."""
     best, slope, active = off_term, 0.0, OFF_PIECE
@@ -137,7 +141,7 @@ def _score(k, p, off_term):
     return best, slope, active + (OUTSIDE if p[8] > 0.0 else 0)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _refine(k, u, v, e, off_term, a, pa, b, pb):
     """A minimum of the score in [a, b], whose slope is negative at a and positive at b.
     Returns (pitch, score, the pieces active at the final bracket's ends)."""
@@ -197,7 +201,7 @@ def _refine(k, u, v, e, off_term, a, pa, b, pb):
     return best_g, best_s, ia, ib
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _refine_all(k, u, v, e, off_term, a, pa, ia, b, pb, ib):
     """_refine, then the kinks it may have stepped over: when a third piece was active at
     an end of [a, b], the crossing of that piece with the minimum's own may be a second
@@ -214,7 +218,7 @@ def _refine_all(k, u, v, e, off_term, a, pa, ia, b, pb, ib):
     return g, best
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _hidden_kink(k, prev, cur, i_prev, i_cur, d_prev, d_cur, off_term):
     """Whether an interval whose end slopes do not change sign from - to + may still hold a
     local minimum: where the piece active at its start, falling by its end, meets the one
@@ -229,7 +233,7 @@ def _hidden_kink(k, prev, cur, i_prev, i_cur, d_prev, d_cur, off_term):
     return False
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _crossing(k, u, v, e, off_term, a, pa, b, pb, p, q):
     """The pitch in [a, b] where piece p (above at a) meets piece q (above at b), by Newton
     on their difference kept inside a shrinking bracket; returns (pitch, score there)."""
@@ -251,7 +255,7 @@ def _crossing(k, u, v, e, off_term, a, pa, b, pb, p, q):
     return x, _score(k, px, off_term)[0]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s):
     """Scan [a, b] at n pitches and refine every local minimum the slopes reveal; returns the
     best (pitch, score) of those and of (best_g, best_s). With warp, the pitches crowd
@@ -284,7 +288,7 @@ def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s):
     return best_g, best_s
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _arc_scan(k, u, v, e, off_term, lo, hi, best_g, best_s):
     """_scan over every copy (mod 2 pi) of the pitch arc [lo, hi] inside [G_LO, G_HI]."""
     g_lo, g_hi = k[G_LO], k[G_HI]
@@ -300,7 +304,7 @@ def _arc_scan(k, u, v, e, off_term, lo, hi, best_g, best_s):
     return best_g, best_s
 
 
-@njit(cache=True)
+@njit(**JIT)
 def search_pitch(k, u, v, e, off_term):
     """The pitch minimising one branch's score over [G_LO, G_HI]: (pitch, score).
 
@@ -332,7 +336,7 @@ def search_pitch(k, u, v, e, off_term):
     return best_g, best_s
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _planar(k, u, v, e, g):
     """Closed-form planar solve at a pitch: DH angles t2, t3, t4, each the equivalent angle
     nearest the middle of its range (as ik_analytic's numpy _planar)."""
@@ -349,12 +353,12 @@ def _planar(k, u, v, e, g):
     return t2, t3, t4
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _branch_score(k, u, v, e, off_term, g):
     return _score(k, _point(k, u, v, e, g), off_term)[0]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def solve_one(k, x, y, z, pitch, has_pitch, work):
     """Best DH angles over the 4 (yaw, elbow) branches into work[0:4]; returns the score.
     Branch order and tie rule as the numpy solver: yaw towards the target first, elbow +1
@@ -391,13 +395,13 @@ def solve_one(k, x, y, z, pitch, has_pitch, work):
     return scores[best]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _elbow(branch):
     """Elbow sign of a branch: +1 for branches 0 and 2, -1 for 1 and 3."""
     return 1.0 if branch % 2 == 0 else -1.0
 
 
-@njit(cache=True)
+@njit(**JIT)
 def fk_tip(k, q, tip):
     """Standard DH chain Rz(theta) Tz(d) Tx(a) Rx(alpha), as Arm.fk, into tip[0:3]."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
@@ -422,7 +426,7 @@ def fk_tip(k, q, tip):
     tip[0], tip[1], tip[2] = px, py, pz
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work):
     p = pitch[row] if has_pitch else 0.0
     solve_one(k, targets[row, 0], targets[row, 1], targets[row, 2], p, has_pitch, work)
@@ -434,7 +438,7 @@ def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work
     reachable[row] = error[row] < k[REACH_TOL]  # the joints are inside their limits: clipped
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _outputs(targets):
     """Joints (n, 4), tips (n, 3), tip errors (n,), reachable (n,), within limits (n,: all
     True, the joints being clipped into them), and whether every target is finite."""
@@ -448,7 +452,7 @@ def _outputs(targets):
     return out, finite
 
 
-@njit(cache=True)
+@njit(**JIT)
 def solve_serial(k, targets, pitch, has_pitch):
     """(joints, tips, tip errors, reachable, within limits, how many are unreachable), one
     target after another; nothing is solved, and the count is -1, when a target is not finite."""
@@ -461,7 +465,7 @@ def solve_serial(k, targets, pitch, has_pitch):
     return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)
 
 
-@njit(cache=True, parallel=True)
+@njit(parallel=True, **JIT)
 def solve_parallel(k, targets, pitch, has_pitch):
     """solve_serial, the targets shared among numba's threads."""
     (q, tip, error, reachable, inside), finite = _outputs(targets)

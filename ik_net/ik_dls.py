@@ -14,6 +14,10 @@ the limits (fixed RNG seed, so results are deterministic). The best solution ove
 is returned; for an unreachable target that is the nearest point the solver found.
 
 Optional pitch constraint: a 4th residual row ``PITCH_WEIGHT_M * (pitch - tool pitch)``.
+
+The descent is scalar code compiled by numba (ik_net.ik_dls_jit, cached on disk), one row at a
+time; so is the first round (both azimuth seeds, the better kept) and, when no restart and no
+pitch was needed, the verdict make_result would give. Restarts stay in numpy around it.
 """
 
 from __future__ import annotations

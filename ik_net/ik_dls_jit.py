@@ -16,6 +16,10 @@ import math
 import numpy as np
 from numba import njit
 
+# Compiled once and cached on disk (__pycache__); a division by zero gives inf / nan (which the
+# code guards against) instead of Python's check-and-raise on every division.
+JIT = {"cache": True, "error_model": "numpy"}
+
 # Layout of the per-arm constant vector (built by ik_dls.kernel_constants).
 DH = 0  # DH + 5 j + (0..4): theta offset, d, a, cos alpha, sin alpha of joint j
 LOWER = 20
@@ -30,7 +34,7 @@ PI = math.pi
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _residual(k, target, pitch, has_pitch, weight, q, err, jac):
     """err (m,) = target - tip [, weight * wrap(pitch - tool pitch)] and jac (m, 4) at q; m is
     3, or 4 with a pitch. Columns z_(i-1) x (tip - o_(i-1)), as Arm.fk_jacobian."""
@@ -74,7 +78,7 @@ def _residual(k, target, pitch, has_pitch, weight, q, err, jac):
             jac[3, j] = weight * k[PITCH_SIGN]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _solve_spd(a, b, m, x):
     """x = a^-1 b for the symmetric positive definite m x m matrix a (Cholesky; a is
     overwritten by its factor)."""
@@ -99,7 +103,7 @@ def _solve_spd(a, b, m, x):
         x[i] = s / a[i, i]
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _limited_step(k, jac, err, m, lam2, q, freeze, dq, free, a, y):
     """The DLS step into dq, freezing every joint at a limit that it would push outward."""
     for j in range(DOF):
@@ -138,7 +142,7 @@ def _limited_step(k, jac, err, m, lam2, q, freeze, dq, free, a, y):
         dq[j] *= scale
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _norm(err, m):
     s = 0.0
     for i in range(m):
@@ -146,7 +150,7 @@ def _norm(err, m):
     return math.sqrt(s)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def descend(k, target, pitch, has_pitch, weight, q0, max_iter, stop_err, freeze, q):
     """One descent from q0 into q; returns the residual norm."""
     m = 4 if has_pitch else 3
@@ -179,13 +183,13 @@ def descend(k, target, pitch, has_pitch, weight, q0, max_iter, stop_err, freeze,
     return res
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _run_row(k, targets, pitch, has_pitch, weight, q0, max_iter, stop_err, freeze, row, q, res):
     p = pitch[row] if has_pitch else 0.0
     res[row] = descend(k, targets[row], p, has_pitch, weight, q0[row], max_iter, stop_err, freeze, q[row])
 
 
-@njit(cache=True)
+@njit(**JIT)
 def run_serial(k, targets, pitch, has_pitch, weight, q0, max_iter, stop_err, freeze):
     """(q (n, 4), residual norms (n,)): descend for every row, one after another."""
     n = targets.shape[0]
@@ -195,13 +199,13 @@ def run_serial(k, targets, pitch, has_pitch, weight, q0, max_iter, stop_err, fre
     return q, res
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _wrap(a):
     """ik_result.wrap_angle: into (-pi, pi]."""
     return PI - (PI - a) % TWO_PI
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _solve_row(k, targets, pitch, has_pitch, weight, max_iter, stop_err, reach_tol, row, q, res, tip, error, reachable):
     """ik_dls.solve's first round for one target: a descent from each base-yaw seed (towards
     the target, then away), the other joints mid-range; the lower residual kept (the first
@@ -225,13 +229,13 @@ def _solve_row(k, targets, pitch, has_pitch, weight, max_iter, stop_err, reach_t
     reachable[row] = error[row] < reach_tol
 
 
-@njit(cache=True)
+@njit(**JIT)
 def _solve_outputs(n):
     return (np.zeros((n, DOF)), np.empty(n), np.empty((n, 3)), np.empty(n),
             np.empty(n, dtype=np.bool_), np.ones(n, dtype=np.bool_))
 
 
-@njit(cache=True)
+@njit(**JIT)
 def solve_serial(k, targets, pitch, has_pitch, weight, max_iter, stop_err, reach_tol):
     """(q, residual norms, tips, tip errors, reachable, within limits: all True, the joints
     being clipped into them) of _solve_row for every target, one after another (no parallel
