@@ -7,16 +7,25 @@ out of the 2-link annulus, and of the target's distance off the arm plane. Each 
 violation |wrap(t - mid)| - half is the larger of two smooth "pieces" +-(t - mid) - half, so the
 score is the upper envelope of a few smooth functions of gamma whose derivatives are closed form.
 
-1. A coarse scan of SCAN_POINTS pitches gives the score and the slope of its active piece.
-   An interval whose left slope is negative and right slope positive holds a local minimum.
-2. Each such interval is refined: a Newton step on the difference of the two pieces
-   active at the bracket ends (their crossing: the kink where two joints are equally near
-   their limits, or one joint at the middle of its range), or a secant step on the slope when
-   one piece is active at both ends (a smooth minimum), safeguarded by bisection.
+1. The pitches that keep the wrist inside the 2-link annulus are closed-form arcs (the wrist
+   circles the target at L4): each arc is scanned at ARC_POINTS_PER_RAD points (at least
+   ARC_MIN_POINTS), crowded towards its ends as 1 - cos does, where the elbow moves as the
+   square root of the pitch. Each point gives the score and the slope of its active piece.
+2. An interval whose left slope is negative and right slope positive holds a local minimum;
+   it is refined by Newton steps on the difference of the two pieces active at the bracket
+   ends (their crossing: two joints equally near their limits, or one joint at the middle of
+   its range), or secant steps on the slope when one piece is active at both ends (a smooth
+   minimum), safeguarded by bisection. Where a third piece was active at an end, its crossing
+   with the minimum's piece is solved too (two kinks either side of a peaking margin).
+3. An interval whose slopes do not change sign can still hide a kink: when the piece active at
+   its start is falling by its end (or the end's piece rising at its start), their crossing is
+   solved and scored.
+Targets with no in-limit solution also get a plain scan of the whole pitch range (SCAN_POINTS).
 
-Every minimum is refined to machine precision, so the smallest margin is as large as the
-old 96-point scan + ternary search found, or larger where that search stopped ~1e-8 rad short
-or settled in a worse basin (tests/ik_net/test_ik_analytic_reference.py).
+Every minimum is refined to machine precision. Measured against the old 96-point scan +
+ternary search (tests/ik_net/test_ik_analytic_reference.py keeps it): on 3 arms x (10,000 +
+50,000) targets, no margin worse, joints the same to 1e-6 rad except where the margin is
+larger (the old search settling in a worse basin, ~0.2 % of targets on the mirrored arm).
 """
 
 from __future__ import annotations
@@ -32,16 +41,15 @@ JIT = {"cache": True, "error_model": "numpy"}
 
 ARC_POINTS_PER_RAD = 4.0  # coarse scan of each arc of pitches keeping the wrist in reach
 ARC_MIN_POINTS = 6
-EDGE_IN_RAD = 1e-9
+EDGE_IN_RAD = 1e-9  # arc ends this far inside the annulus' edge, where slopes are finite
 SCAN_POINTS = 24  # coarse scan of the whole pitch range, for unreachable targets only
 MAX_REFINE = 60  # Newton / secant / bisection steps per interval (about 5 are typical)
 STEP_TOL_RAD = 1e-13  # a refinement stops when its step is this small
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 OFF_PLANE_TOL_M = 1e-7  # REACH_TOL_M * 0.01, as the numpy score had it
-LIMIT_SLACK_RAD = 1e-9  # Arm.within_limits' default tolerance
 
-# Layout of the per-arm constant vector (built by ik_analytic.kernel_constants).
+# Layout of the per-arm constant vector (built by ik_analytic.Geometry).
 L2, L3, L4, D1, A1, UP, YAW_LO, YAW_HI = range(8)
 MID = 8  # MID + i: middle of pitch joint i's range (i = 1..3 -> 9..11), DH-angle space
 HALF = 12  # HALF + i: half of that range (13..15)
