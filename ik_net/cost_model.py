@@ -24,8 +24,10 @@ load                  2       a table constant or a stacked variable
 ====================  ======  ==================================================
 
 Per-solve totals come from these counts and the path the solver took (steps, solves):
-``cycles = BASE + NETWORK + (steps + 1) * FK + steps * STEP + solves * SOLVE`` (+ PROJECT for a
-target beyond the reach sphere); the firmware solver reports exactly this for every solve.
+``cycles = BASE + NETWORK + (steps + 1 + reseeds) * FK + steps * STEP + solves * SOLVE`` (+ PROJECT
+for a target beyond the reach sphere, + RESEED per pass from a second seed,
+firmware_sim/firmware/ik/seeds.py); the firmware solver reports exactly this for every solve.
+``worst_case_cycles`` bounds it over every path the solver can take.
 """
 
 from __future__ import annotations
@@ -115,6 +117,7 @@ def step_ops() -> Counter:
     ops += Counter(alu=6 * 2 + 6 * 4)  # suffix sums and round shifts of the Jacobian
     ops += Counter(alu=4 * 3, branch=4 * 2)  # apply steps, clamp to limits
     ops += Counter(call=1, branch=2)  # loop control, stop test (3 squares + compare)
+    ops += Counter(alu=4 + 4, branch=1)  # joints unchanged by the last step? keep a copy
     ops += Counter(mul=3, alu=4)
     return ops
 
@@ -130,14 +133,27 @@ def solve_ops_2x2() -> Counter:
     return ops
 
 
+def reseed_ops() -> Counter:
+    """One pass from a second seed, outside its FK and steps: the seed (a yaw half turn with
+    its range test, three mirrored or clamped pitch angles), the clamp to the limits, the
+    comparison with the best pass and the copy of the better one (joints and FK parts)."""
+    ops = Counter(alu=6, branch=3)  # yaw +-180 deg and its two range tests
+    ops += Counter(alu=3 * 4, load=6)  # mirror / release of three pitch angles
+    ops += Counter(alu=4 * 2, branch=4 * 2)  # clamp of four joints
+    ops += Counter(alu=4, branch=2, load=4 + 26)  # best-pass test, copy of q and fk_parts_t
+    ops += Counter(call=2)  # the seed function and the refinement loop
+    return ops
+
+
 def base_ops() -> Counter:
     # entry, target saturation, reach-sphere test (3 squares), status flags, limit clamps
     return Counter(call=2, alu=16 + 8, branch=7, load=8, mul=3)  # + clamp of the network's joints
 
 
 def project_ops() -> Counter:
-    """A target beyond the reach sphere: integer sqrt (up to 31 iterations) and 3 divides."""
-    return Counter(alu=31 * 5 + 8, branch=31 + 2, mul64=3, div64=3)
+    """A target beyond the reach sphere: integer sqrt (up to 31 iterations) and 3 divides, each
+    64 iterations of shift and subtract (the C twin's div_trunc64: no libgcc divide)."""
+    return Counter(alu=31 * 5 + 8 + 3 * 64 * 8, branch=31 + 2 + 3 * 64, mul64=3)
 
 
 @dataclass(frozen=True)
@@ -148,15 +164,16 @@ class CycleConstants:
     step: int
     solve: int
     project: int
+    reseed: int
 
     def table_constants(self) -> dict[str, int]:
         """The coefficients under the tables' names (spec.CYCLE_KEYS), as the exporter writes them."""
-        values = (self.base, self.network, self.fk, self.step, self.solve, self.project)
+        values = (self.base, self.network, self.fk, self.step, self.solve, self.project, self.reseed)
         return dict(zip(spec.CYCLE_KEYS, values, strict=True))
 
-    def solve_cycles(self, steps: int, solves: int, projected: bool = False) -> int:
+    def solve_cycles(self, steps: int, solves: int, projected: bool = False, reseeds: int = 0) -> int:
         """spec.solve_cycles: the one formula the firmware, fixed_vec and the C twin use."""
-        return spec.solve_cycles(SimpleNamespace(**self.table_constants()), steps, solves, projected)
+        return spec.solve_cycles(SimpleNamespace(**self.table_constants()), steps, solves, projected, reseeds)
 
 
 def counted_cycle_constants(layer_sizes: tuple[int, ...]) -> CycleConstants:
@@ -168,6 +185,7 @@ def counted_cycle_constants(layer_sizes: tuple[int, ...]) -> CycleConstants:
         step=cycles(step_ops()),
         solve=cycles(solve_ops_2x2()),
         project=cycles(project_ops()),
+        reseed=cycles(reseed_ops()),
     )
 
 
@@ -191,8 +209,11 @@ def calibration_ratios() -> dict[str, float] | None:
     per_step = k["per_step"] / (c.fk + c.step)  # one refinement step: an FK and the step
     fk = c.fk * per_step
     fixed = (k["fixed"] - fk) / (c.base + c.network)  # base + network + the first FK
-    return {"fixed": fixed, "per_step": per_step, "per_solve": k["per_solve"] / c.solve,
-            "projected": k["projected"] / c.project}
+    out = {"fixed": fixed, "per_step": per_step, "per_solve": k["per_solve"] / c.solve,
+           "projected": k["projected"] / c.project}
+    if "per_reseed" in k:  # one reseed pass outside its steps: its FK and the seed
+        out["reseed"] = max(0.0, k["per_reseed"] - fk) / c.reseed
+    return out
 
 
 def cycle_constants(layer_sizes: tuple[int, ...], calibrated: bool = True) -> CycleConstants:
@@ -211,7 +232,31 @@ def cycle_constants(layer_sizes: tuple[int, ...], calibrated: bool = True) -> Cy
         step=round(c.step * r["per_step"]),
         solve=round(c.solve * r["per_solve"]),
         project=round(c.project * r["projected"]),
+        reseed=round(c.reseed * r.get("reseed", r["per_step"])),
     )
+
+
+# refine.refine_step: a 2 x 2 solve, one more per freeze that leaves a joint active (the
+# last one's ends the loop without a solve), and the stall step's, which runs only with two or
+# more columns active: 3 solves (all active, stall) + ... at most 3 in every case.
+MAX_SOLVES_PER_STEP = 3
+
+
+def worst_case_cycles(tables, n_reseeds: int | None = None) -> dict[str, int]:
+    """The most cycles one solve can take, from the tables' coefficients: every pass (the
+    network's MAX_STEPS_SLOW, the second seeds' seeds.RESEED_STEP_BUDGET between them) runs
+    its step limit with MAX_SOLVES_PER_STEP solves a step.
+    A target beyond the reach sphere gets the projection but no second seed (solver.py), a
+    pitch target neither, so the position solve inside the sphere is the worst path."""
+    from firmware_sim.firmware.ik.seeds import RESEED_STEP_BUDGET, RESEEDS
+
+    t = tables
+    r = len(RESEEDS) if n_reseeds is None else n_reseeds
+    steps = max(t.MAX_STEPS, t.MAX_STEPS_SLOW) + (RESEED_STEP_BUDGET if r else 0)
+    position = spec.solve_cycles(t, steps, steps * MAX_SOLVES_PER_STEP, False, r)
+    first = max(t.MAX_STEPS, t.MAX_STEPS_SLOW)
+    far = spec.solve_cycles(t, first, first * MAX_SOLVES_PER_STEP, True, 0)
+    return {"steps": steps, "reseeds": r, "cycles": max(position, far)}
 
 
 def flash_bytes(tables) -> dict[str, int]:
@@ -242,13 +287,14 @@ def flash_bytes(tables) -> dict[str, int]:
 def ram_bytes(tables) -> dict[str, int]:
     """Stack of one solve, bytes (estimate from the C twin's locals; no static RAM, no heap).
 
-    Deepest chain: armik_solve_ex (target 24, q 16, fk_parts_t 104, scalars 40) ->
+    Deepest chain: armik_solve_ex (target 24, q 16, three pass_t of 144: the first pass, the
+    best reseed and the running one; seed 16, scalars 40) ->
     refine_step (errors 24, jr/jh 48, dq 12, active 12, scalars 24) -> planar_step_mdeg
     (A and y 48) -> recip_q30 (8); or -> network (2 x MAX_WIDTH int32 buffers).
     Each call adds about 24 bytes of saved registers and return address.
     """
     width = max(tables.LAYER_SIZES)
-    solve_frame = 24 + 16 + 104 + 40
+    solve_frame = 24 + 16 + 3 * 144 + 16 + 40
     refine = 24 + 48 + 12 + 12 + 24 + 48 + 8
     network = 2 * 4 * width + 16
     calls = 4 * 24
@@ -263,10 +309,11 @@ def ram_bytes(tables) -> dict[str, int]:
     }
 
 
-def solve_ops(steps: float, solves: float, layer_sizes: tuple[int, ...]) -> dict[str, float]:
-    """Operation counts of one solve with the given (mean) steps and 2 x 2 solves."""
+def solve_ops(steps: float, solves: float, layer_sizes: tuple[int, ...], reseeds: float = 0.0) -> dict[str, float]:
+    """Operation counts of one solve with the given (mean) steps, 2 x 2 solves and reseeds."""
     total = {k: float(v) for k, v in (base_ops() + network_ops(layer_sizes)).items()}
-    for counter, times in ((fk_ops(), steps + 1), (step_ops(), steps), (solve_ops_2x2(), solves)):
+    parts = ((fk_ops(), steps + 1 + reseeds), (step_ops(), steps), (solve_ops_2x2(), solves), (reseed_ops(), reseeds))
+    for counter, times in parts:
         for k, v in counter.items():
             total[k] = total.get(k, 0.0) + v * times
     return total

@@ -189,9 +189,9 @@ def cost_block(arm: Arm, targets_m: np.ndarray, model_path: str | Path | None = 
     from ik_net.engine_fixed import targets_to_um
 
     vs = fixed_solver(arm, model_path)
-    status, _, _, cycles, steps, solves, projected = vs.solve_detail(targets_to_um(targets_m))
+    status, _, _, cycles, steps, solves, projected, reseeds = vs.solve_detail(targets_to_um(targets_m))
     t = vs.t
-    mean_ops = cost_model.solve_ops(float(steps.mean()), float(solves.mean()), t.LAYER_SIZES)
+    mean_ops = cost_model.solve_ops(float(steps.mean()), float(solves.mean()), t.LAYER_SIZES, float(reseeds.mean()))
     for k, v in cost_model.project_ops().items():
         mean_ops[k] = mean_ops.get(k, 0.0) + v * float(projected.mean())
     ops = {OP_NAMES[k]: round(v, 2) for k, v in sorted(mean_ops.items())}
@@ -213,6 +213,9 @@ def cost_block(arm: Arm, targets_m: np.ndarray, model_path: str | Path | None = 
         "cycles_budget": budget,
         "within_budget": float(np.mean(cycles <= budget)),
         "steps_mean": float(steps.mean()),
+        "reseeds_mean": float(reseeds.mean()),
+        "cycles_worst_case": cost_model.worst_case_cycles(t)["cycles"],
+        "worst_case_share_of_board_tick": cost_model.worst_case_cycles(t)["cycles"] / BOARD.cycles_per_tick,
         "us_at_100mhz_mean": mean_cycles / ref_hz * 1e6,
         "share_of_1khz_tick_mean": mean_cycles * cost_model.REFERENCE_TICK_HZ / ref_hz,
         "board_cpu_hz": BOARD.cpu_hz,

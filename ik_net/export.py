@@ -17,7 +17,7 @@ import types
 from dataclasses import fields
 from pathlib import Path
 
-from firmware_sim.firmware.ik import spec
+from firmware_sim.firmware.ik import seeds, spec
 from ik_net.arm import Arm, load_arm
 from ik_net.cost_model import cycle_constants
 from ik_net.model import IKModel, check_model_arm, load_model, resolve_model_path
@@ -208,6 +208,10 @@ def spec_defines() -> dict[str, object]:
         "YAW_FRAC": spec.REFINE.yaw_frac,
         "S_MAX": _c_int64(spec.REFINE.s_max),
         "PITCH_LIMIT_MDEG": _c_int64(spec.REFINE.pitch_limit_mdeg),
+        "HALF_TURN_MDEG": seeds.HALF_TURN_MDEG,
+        "TURN_SLACK_MDEG": seeds.TURN_SLACK_MDEG,
+        "RESEED_STEP_BUDGET": seeds.RESEED_STEP_BUDGET,
+        "N_RESEEDS": len(seeds.RESEEDS),  # make_seed's cases, in seeds.RESEEDS order
     }
 
 

@@ -16,7 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_sim.firmware.ik import seeds
 from firmware_sim.firmware.ik.kin import ArmGeom, arm_geom
+from firmware_sim.firmware.ik.seeds import HALF_TURN_MDEG, TURN_SLACK_MDEG
 from firmware_sim.firmware.ik.spec import (
     KIN,
     NETWORK,
@@ -346,9 +348,10 @@ class VecSolver:
         return solves
 
     def _stall(self, jr, jh, active, e_r, e_h, dq, solves) -> None:
-        """refine.stall_step_mdeg on the rows whose every step rounded to 0 (dq, solves in place)."""
+        """refine.stall_step_mdeg on the rows whose every step rounded to 0 with two or more
+        columns active (dq, solves in place)."""
         n = len(jr)
-        stall = ~np.logical_or.reduce([d != 0 for d in dq]) & np.logical_or.reduce(active)
+        stall = ~np.logical_or.reduce([d != 0 for d in dq]) & (np.sum(active, axis=0) > 1)
         rows = np.flatnonzero(stall)
         if not len(rows):
             return
@@ -377,7 +380,8 @@ class VecSolver:
 
     def solve_detail(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 16384):
         """As solve, plus the path each solve took: (status, joints, reached, cycles, steps,
-        solves, projected), for the cost model.
+        solves, projected, reseeds), for the cost model (steps and solves summed over the
+        passes; reseeds: the passes from a second seed).
 
         Every row's arithmetic is independent of the others, so rows are free to move between
         batches: each chunk runs its first MAX_STEPS steps, and the few rows still unsolved then
@@ -400,36 +404,10 @@ class VecSolver:
             c3t = g.sgn * wrap180_vec(np.minimum(np.maximum(pm, -lim_p), lim_p))
             qn[:, 3] = self._slaved_wrist(qn[:, 1], qn[:, 2], c3t)
             max_steps = t.MAX_STEPS_PITCH
-        out = {
-            "q": [np.empty(n, dtype=I64) for _ in range(4)],
-            "r": [np.empty(n, dtype=I64) for _ in range(3)],
-            "err2": np.empty(n, dtype=I64),
-            "pitch_ok": np.ones(n, dtype=bool),
-            "steps": np.zeros(n, dtype=I64),
-            "solves": np.zeros(n, dtype=I64),
-        }
-        pause = t.MAX_STEPS
-        pending = []
-        for i in range(0, n, chunk):
-            rows = {
-                "idx": np.arange(i, min(i + chunk, n)),
-                "q": [qn[i : i + chunk, j].copy() for j in range(4)],
-                "goal": [goal[i : i + chunk, j].copy() for j in range(3)],
-                "c3t": None if c3t is None else c3t[i : i + chunk],
-                "solves": np.zeros(min(chunk, n - i), dtype=I64),
-            }
-            left = self._iterate(rows, 0, pause, max_steps, out)
-            if left is not None:
-                pending.append(left)
-        if pending:
-            rows = {
-                "idx": np.concatenate([r["idx"] for r in pending]),
-                "q": [np.concatenate([r["q"][j] for r in pending]) for j in range(4)],
-                "goal": [np.concatenate([r["goal"][j] for r in pending]) for j in range(3)],
-                "c3t": None if c3t is None else np.concatenate([r["c3t"] for r in pending]),
-                "solves": np.concatenate([r["solves"] for r in pending]),
-            }
-            self._iterate(rows, pause, None, max_steps, out)
+        out = self._refine_rows(qn, goal, c3t, max_steps, max(max_steps, t.MAX_STEPS_SLOW), chunk)
+        reseeds = np.zeros(n, dtype=I64)
+        if c3t is None:
+            self._reseed(goal, projected, max_steps, chunk, out, reseeds)
         qo = np.stack(out["q"], axis=1)
         reached = np.stack(out["r"], axis=1)
         err2 = out["err2"]
@@ -441,8 +419,140 @@ class VecSolver:
         on_limit = ((qo == self.lower) | (qo == self.upper)).any(axis=1)
         status |= np.where(saturated | on_limit, STATUS_CLAMPED, 0)
         steps, solves = out["steps"], out["solves"]
-        cycles = solve_cycles(t, steps, solves, projected)
-        return status.astype(I64), qo, reached, cycles, steps, solves, projected
+        cycles = solve_cycles(t, steps, solves, projected, reseeds)
+        return status.astype(I64), qo, reached, cycles, steps, solves, projected, reseeds
+
+    def _refine_rows(self, qn: np.ndarray, goal: np.ndarray, c3t, max_steps: int, slow, chunk: int) -> dict:
+        """The refinement loop from the seeds qn (N, 4) towards goal (N, 3): the end of every
+        row's pass (joints, reached point, err2, pitch_ok, steps, solves); ``slow``: the
+        pass's step limit (solver.IkSolver._refine), an int or one per row."""
+        n = len(qn)
+        slow = np.broadcast_to(np.asarray(slow, dtype=I64), (n,))
+        out = {
+            "q": [np.empty(n, dtype=I64) for _ in range(4)],
+            "r": [np.empty(n, dtype=I64) for _ in range(3)],
+            "err2": np.empty(n, dtype=I64),
+            "pitch_ok": np.ones(n, dtype=bool),
+            "steps": np.zeros(n, dtype=I64),
+            "solves": np.zeros(n, dtype=I64),
+        }
+        pause = self.t.MAX_STEPS
+        pending = []
+        for i in range(0, n, chunk):
+            rows = {
+                "idx": np.arange(i, min(i + chunk, n)),
+                "q": [qn[i : i + chunk, j].copy() for j in range(4)],
+                "goal": [goal[i : i + chunk, j].copy() for j in range(3)],
+                "c3t": None if c3t is None else c3t[i : i + chunk],
+                "solves": np.zeros(min(chunk, n - i), dtype=I64),
+                "slow": slow[i : i + chunk],
+                "before": None,
+            }
+            left = self._iterate(rows, 0, pause, max_steps, out)
+            if left is not None:
+                pending.append(left)
+        if pending:
+            rows = {
+                "idx": np.concatenate([r["idx"] for r in pending]),
+                "q": [np.concatenate([r["q"][j] for r in pending]) for j in range(4)],
+                "goal": [np.concatenate([r["goal"][j] for r in pending]) for j in range(3)],
+                "c3t": None if c3t is None else np.concatenate([r["c3t"] for r in pending]),
+                "solves": np.concatenate([r["solves"] for r in pending]),
+                "slow": np.concatenate([r["slow"] for r in pending]),
+                "before": [np.concatenate([r["before"][j] for r in pending]) for j in range(4)],
+            }
+            self._iterate(rows, pause, None, max_steps, out)
+        return out
+
+    def _reseed(self, goal, projected, max_steps: int, chunk: int, out: dict, reseeds) -> None:
+        """solver.IkSolver.solve's second seeds (ik/seeds.py) for the position targets inside
+        the reach sphere the first pass did not reach; out and reseeds are updated in place."""
+        reach2 = self.t.REACH_TOL_UM * self.t.REACH_TOL_UM
+        todo = np.flatnonzero((out["err2"] > reach2) & ~projected)
+        if not len(todo):
+            return
+        first = np.stack(out["q"], axis=1)[todo]
+        pos = np.arange(len(todo))  # rows of first still to do
+        left = np.full(len(todo), seeds.RESEED_STEP_BUDGET, dtype=I64)  # steps left, per row
+        makers = (self._seed_other_branch_wrist, self._seed_released, self._seed_other_branch,
+                  self._seed_elbow_mirrored, self._seed_turned)
+        for make_seed in makers:
+            seed, exists = make_seed(first[pos])
+            use = pos[exists]
+            rows = todo[use]
+            if len(rows):
+                seed = np.clip(seed[exists], self.lower, self.upper)
+                slow = np.minimum(left[use], self.t.MAX_STEPS_SLOW)
+                run = self._refine_rows(seed, goal[rows], None, max_steps, slow, chunk)
+                left[use] -= run["steps"]
+                reseeds[rows] += 1
+                out["steps"][rows] += run["steps"]
+                out["solves"][rows] += run["solves"]
+                better = run["err2"] < out["err2"][rows]
+                won = rows[better]
+                for j in range(4):
+                    out["q"][j][won] = run["q"][j][better]
+                for j in range(3):
+                    out["r"][j][won] = run["r"][j][better]
+                out["err2"][won] = run["err2"][better]
+            pos = pos[(out["err2"][todo[pos]] > reach2) & (left[pos] > 0)]
+            if not len(pos):
+                return
+
+    # -- second seeds (ik/seeds.py): first pass's (N, 4) joints -> (seed, exists (N,)) -------
+    def _turned_yaw(self, yaw):
+        """seeds.turned_yaw_mdeg: (yaw, exists)."""
+        turned = np.where(yaw > 0, yaw - HALF_TURN_MDEG, yaw + HALF_TURN_MDEG)
+        inside = np.minimum(np.maximum(turned, self.g.lower_mdeg[0]), self.g.upper_mdeg[0])
+        return inside, np.abs(inside - turned) <= TURN_SLACK_MDEG
+
+    def _mirrored_pitches(self, q):
+        off = self.g.off_mdeg
+        m = q.copy()
+        m[:, 1] = HALF_TURN_MDEG - q[:, 1] - 2 * off[1]
+        m[:, 2] = -q[:, 2] - 2 * off[2]
+        m[:, 3] = -q[:, 3] - 2 * off[3]
+        return m
+
+    def _mirrored_wrist(self, q):
+        m = q.copy()
+        m[:, 3] = -q[:, 3] - 2 * self.g.off_mdeg[3]
+        return m
+
+    def _released_pitches(self, q):
+        eighth = (self.upper - self.lower) >> 3
+        m = q.copy()
+        m[:, 1:3] = np.minimum(np.maximum(q[:, 1:3], (self.lower + eighth)[1:3]), (self.upper - eighth)[1:3])
+        return m
+
+    def _other_branch(self, q):
+        yaw, exists = self._turned_yaw(q[:, 0])
+        m = self._mirrored_pitches(q)
+        m[:, 0] = yaw
+        return m, exists
+
+    def _seed_other_branch_wrist(self, first):
+        m, exists = self._other_branch(first)
+        return self._mirrored_wrist(m), exists
+
+    def _seed_released(self, first):
+        return self._mirrored_wrist(self._released_pitches(first)), np.ones(len(first), dtype=bool)
+
+    def _seed_other_branch(self, first):
+        return self._other_branch(first)
+
+    def _seed_elbow_mirrored(self, first):
+        off = self.g.off_mdeg
+        m = first.copy()
+        m[:, 2] = -first[:, 2] - 2 * off[2]
+        m[:, 3] = -first[:, 3] - 2 * off[3]
+        return m, np.ones(len(first), dtype=bool)
+
+    def _seed_turned(self, first):
+        yaw, exists = self._turned_yaw(first[:, 0])
+        m = first.copy()
+        m[:, 0] = yaw
+        return m, exists
 
     def _iterate(self, rows: dict, steps: int, pause: int | None, max_steps: int, out: dict) -> dict | None:
         """The solver's loop (solver.IkSolver.solve) for a batch of rows, from ``steps`` on;
@@ -453,6 +563,7 @@ class VecSolver:
         t = self.t
         reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
         idx, q, c3t, solves = rows["idx"], rows["q"], rows["c3t"], rows["solves"]
+        slow, before = rows["slow"], rows["before"]
         tx, ty, tz = rows["goal"]
         while True:
             p = self.fk_cols(*q)
@@ -462,8 +573,11 @@ class VecSolver:
             stop = err2 <= t.STOP_UM2
             if pitch_ok is not None:
                 stop &= pitch_ok
+            stop |= steps >= slow
             if steps >= max_steps:
-                stop |= (steps >= t.MAX_STEPS_SLOW) | (err2 <= reach2)
+                stop |= err2 <= reach2
+            if before is not None:  # the last step left the joints unchanged
+                stop |= (q[0] == before[0]) & (q[1] == before[1]) & (q[2] == before[2]) & (q[3] == before[3])
             if stop.any():
                 done = idx[stop]
                 for j in range(4):
@@ -479,7 +593,9 @@ class VecSolver:
                     return None
                 idx = idx[go]
                 q = [c[go] for c in q]
-                tx, ty, tz, solves = tx[go], ty[go], tz[go], solves[go]
+                tx, ty, tz, solves, slow = tx[go], ty[go], tz[go], solves[go], slow[go]
+                if before is not None:
+                    before = [c[go] for c in before]
                 if c3t is not None:
                     c3t = c3t[go]
                 p = VecFk(
@@ -487,7 +603,9 @@ class VecSolver:
                     tuple(c[go] for c in p.ac), tuple(c[go] for c in p.as_),
                 )
             if pause is not None and steps >= pause:
-                return {"idx": idx, "q": q, "goal": [tx, ty, tz], "c3t": c3t, "solves": solves}
+                return {"idx": idx, "q": q, "goal": [tx, ty, tz], "c3t": c3t, "solves": solves, "slow": slow,
+                        "before": before}
+            before = list(q)  # _step replaces the column arrays, so these stay the old joints
             solves = solves + self._step(q, p, tx, ty, tz, c3t)
             steps += 1
 

@@ -19,7 +19,7 @@ Formats (Qm.n: n fractional bits; int64 accumulators; round-to-nearest shifts; s
   angles  mdeg -> 32-bit binary angle: mdeg * 200159983439 >> 24 (2^32 per turn, exact at 90 deg multiples)
 """
 
-TABLES_FORMAT = 1
+TABLES_FORMAT = 2
 ARM_NAME = 'paper4dof'
 ARM_HASH = '16ec8cd673a91426'
 MODEL_HASH = 'c452e2c6caca33c4'
@@ -172,9 +172,10 @@ LAMBDA2_J = 1024
 LAMBDA2_YAW_UM2 = 4096
 TARGET_LIMIT_UM = 4194304
 CYCLES_BASE = 231
-CYCLES_NETWORK = 8173
-CYCLES_FK = 652
-CYCLES_STEP = 440
-CYCLES_SOLVE = 513
-CYCLES_PROJECT = 2868
-TABLE_HASH = '2ef9e7fd4eba59c3'
+CYCLES_NETWORK = 8171
+CYCLES_FK = 646
+CYCLES_STEP = 465
+CYCLES_SOLVE = 510
+CYCLES_PROJECT = 6360
+CYCLES_RESEED = 2748
+TABLE_HASH = '410377f67b7abf67'

@@ -126,11 +126,11 @@ def stats(values) -> dict[str, float]:
 
 
 def solve_paths(src: Source, jobs: list[Job]) -> np.ndarray:
-    """(steps, 2x2 solves, projected) of every job, from the vectorised integer engine."""
+    """(steps, 2x2 solves, projected, reseeds) of every job, from the vectorised integer engine."""
     from ik_net.fixed_vec import VecSolver
 
     vs = VecSolver(src.tables, src.arm_consts)
-    out = np.zeros((len(jobs), 3), dtype=np.int64)
+    out = np.zeros((len(jobs), 4), dtype=np.int64)
     for pitched in (False, True):
         idx = [k for k, j in enumerate(jobs) if (j.pitch_mdeg is not None) == pitched]
         if not idx:
@@ -138,25 +138,28 @@ def solve_paths(src: Source, jobs: list[Job]) -> np.ndarray:
         tg = np.array([[jobs[k].x_um, jobs[k].y_um, jobs[k].z_um] for k in idx], dtype=np.int64)
         pitch = np.array([jobs[k].pitch_mdeg for k in idx], dtype=np.int64) if pitched else None
         detail = vs.solve_detail(tg, pitch)
-        out[idx, 0], out[idx, 1], out[idx, 2] = detail[4], detail[5], detail[6]
+        out[idx, 0], out[idx, 1], out[idx, 2], out[idx, 3] = detail[4], detail[5], detail[6], detail[7]
     return out
 
 
 def fit_kernels(paths: np.ndarray, cycles: np.ndarray) -> dict[str, float]:
-    """Least squares: cycles ~ fixed + per_step * steps + per_solve * solves + projected * p.
-    ``fixed`` is base + network + one FK; ``per_step`` is one FK + one step (cost_model.py)."""
-    a = np.column_stack([np.ones(len(paths)), paths[:, 0], paths[:, 1], paths[:, 2]]).astype(np.float64)
+    """Least squares: cycles ~ fixed + per_step * steps + per_solve * solves + projected * p
+    + per_reseed * reseeds. ``fixed`` is base + network + one FK; ``per_step`` is one FK + one
+    step; ``per_reseed`` one FK + the seed (cost_model.py)."""
+    a = np.column_stack([np.ones(len(paths)), paths[:, 0], paths[:, 1], paths[:, 2], paths[:, 3]]).astype(np.float64)
     coef, *_ = np.linalg.lstsq(a, cycles.astype(np.float64), rcond=None)
     rel = np.abs(a @ coef - cycles) / cycles
     return {"fixed": round(float(coef[0]), 1), "per_step": round(float(coef[1]), 1), "per_solve": round(float(coef[2]), 1),
-            "projected": round(float(coef[3]), 1), "rel_residual_p99": round(float(np.quantile(rel, 0.99)), 4)}  # fmt: skip
+            "projected": round(float(coef[3]), 1), "per_reseed": round(float(coef[4]), 1),
+            "rel_residual_p99": round(float(np.quantile(rel, 0.99)), 4)}  # fmt: skip
 
 
 def estimate_constants(tables) -> dict[str, float]:
     """The cost model's constants in the same shape as ``fit_kernels``."""
     t = tables
     return {"fixed": t.CYCLES_BASE + t.CYCLES_NETWORK + t.CYCLES_FK, "per_step": t.CYCLES_FK + t.CYCLES_STEP,
-            "per_solve": t.CYCLES_SOLVE, "projected": t.CYCLES_PROJECT}  # fmt: skip
+            "per_solve": t.CYCLES_SOLVE, "projected": t.CYCLES_PROJECT,
+            "per_reseed": t.CYCLES_FK + t.CYCLES_RESEED}  # fmt: skip
 
 
 def run_jobs(cm: CortexM4, jobs: list[Job], progress: bool, label: str) -> list[SolveRun]:

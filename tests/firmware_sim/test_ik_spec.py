@@ -45,7 +45,7 @@ def test_firmware_names_are_the_spec_values():
     assert nn.TANH_IN_MAX_Q12 == spec.TANH.in_max
     assert (trig.MDEG_TO_BAM_MULT, trig.QUARTER_BAM) == (spec.TRIG.mdeg_to_bam_mult, spec.TRIG.quarter_bam)
     assert (refine.RAD_TO_MDEG, refine.Y_FRAC, refine.S_MAX) == (spec.REFINE.rad_to_mdeg, spec.REFINE.y_frac, spec.REFINE.s_max)
-    assert (solver.TABLES_FORMAT, solver.STATUS_UNREACHABLE, solver.STATUS_CLAMPED) == (1, 1, 2)
+    assert (solver.TABLES_FORMAT, solver.STATUS_UNREACHABLE, solver.STATUS_CLAMPED) == (2, 1, 2)
 
 
 def test_cycle_formula_is_one_function():
@@ -57,6 +57,9 @@ def test_cycle_formula_is_one_function():
     want = t.CYCLES_BASE + t.CYCLES_NETWORK + 4 * t.CYCLES_FK + 3 * t.CYCLES_STEP + 5 * t.CYCLES_SOLVE + t.CYCLES_PROJECT
     assert spec.solve_cycles(t, 3, 5, True) == c.solve_cycles(3, 5, True) == want
     assert spec.solve_cycles(t, 0, 0, False) == t.CYCLES_BASE + t.CYCLES_NETWORK + t.CYCLES_FK
+    # two passes from second seeds: each adds its own first FK and the seed's cost
+    want2 = want - t.CYCLES_PROJECT + 2 * (t.CYCLES_FK + t.CYCLES_RESEED)
+    assert spec.solve_cycles(t, 3, 5, False, 2) == c.solve_cycles(3, 5, False, 2) == want2
 
 
 def test_c_twin_reads_the_spec_not_literals():

@@ -97,7 +97,8 @@ def test_elf_sizes_are_plausible(toolchain, image):
     assert s.text_bytes == sections[".text"] + sections[".isr_vector"]
     assert s.rodata_bytes == sections[".rodata"] + sections.get(".ARM.exidx", 0)
     assert s.flash_bytes == s.text_bytes + s.rodata_bytes + s.data_bytes
-    assert 3_000 < s.ik_code_bytes < 6_000 and 300 < s.libgcc_bytes < 1_500 and 0 < s.harness_bytes < 400
+    # no libgcc helper: the far-target divides are the C twin's own div_trunc64
+    assert 3_000 < s.ik_code_bytes < 6_000 and s.libgcc_bytes == 0 and 0 < s.harness_bytes < 400
     assert s.ik_code_bytes + s.libgcc_bytes + s.harness_bytes <= s.text_bytes
     tables = flash_bytes(ik_tables_paper4dof)["total"]  # the cost model's count of the tables
     assert abs(s.ik_rodata_bytes - tables) < 0.05 * tables

@@ -151,7 +151,7 @@ def refine_step(g: ArmGeom, t, q: list[int], p: FkParts, target: tuple[int, int,
         if not any(active):
             dq = [0] * n
             break
-    if not any(dq) and any(active):
+    if not any(dq) and sum(active) > 1:  # on one column the stall step is this very solve
         dq = stall_step_mdeg(jr, jh, active, e_r, e_h, t.LAMBDA2_J, g.jac_shift, max_step)
         solves += 1
     for k in range(n):

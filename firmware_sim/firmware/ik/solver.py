@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from firmware_sim.firmware.ik.kin import ArmGeom, FkParts, arm_geom, fk_parts, project_to_reach
 from firmware_sim.firmware.ik.nn import network_mdeg
 from firmware_sim.firmware.ik.refine import refine_step, slaved_wrist_mdeg, wrap180_mdeg
+from firmware_sim.firmware.ik.seeds import RESEED_STEP_BUDGET, RESEEDS, clamped
 from firmware_sim.firmware.ik.spec import (
     REFINE,
     STATUS_CLAMPED,
@@ -46,6 +47,18 @@ class IkSolution:
     @property
     def reached(self) -> bool:
         return not self.status & STATUS_UNREACHABLE
+
+
+@dataclass
+class Pass:
+    """One refinement pass: where it ended and what it took."""
+
+    q: list[int]
+    p: FkParts
+    err2: int  # squared distance to the goal, um^2
+    pitch_ok: bool
+    steps: int
+    solves: int
 
 
 SNAP_SEARCH_US = 2  # snap_pulses: +-2 us on each pitch joint (125 integer FKs)
@@ -99,19 +112,27 @@ class IkSolver:
             c3_target = g.sgn * wrap180_mdeg(sat(int(pitch_mdeg), -lim_p, lim_p))
             q[3] = slaved_wrist_mdeg(g, q, c3_target)
             max_steps = t.MAX_STEPS_PITCH
-        steps = 0
-        solves = 0
         reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
-        while True:
-            p = fk_parts(g, q, self._sin, self._seg_bits)
-            err2 = _err2(p, goal)
-            pitch_ok = c3_target is None or wrap180_mdeg(p.c3_mdeg - c3_target) == 0
-            if pitch_ok and err2 <= t.STOP_UM2:
-                break
-            if steps >= max_steps and (steps >= t.MAX_STEPS_SLOW or err2 <= reach2):
-                break
-            solves += refine_step(g, t, q, p, goal, c3_target)
-            steps += 1
+        first = self._refine(q, goal, c3_target, max_steps, max(max_steps, t.MAX_STEPS_SLOW))
+        best = first
+        steps, solves, reseeds = first.steps, first.solves, 0
+        if c3_target is None and not projected:
+            # a position target the first pass did not reach: other seeds (seeds.py)
+            left = RESEED_STEP_BUDGET
+            for make_seed in RESEEDS:
+                if best.err2 <= reach2 or left == 0:
+                    break
+                seed = make_seed(g, first.q)
+                if seed is None:
+                    continue
+                run = self._refine(clamped(g, seed), goal, None, max_steps, min(t.MAX_STEPS_SLOW, left))
+                left -= run.steps
+                reseeds += 1
+                steps += run.steps
+                solves += run.solves
+                if run.err2 < best.err2:
+                    best = run
+        q, p, err2, pitch_ok = best.q, best.p, best.err2, best.pitch_ok
         status = STATUS_REACHED
         if projected:
             err2 = _err2(p, target)
@@ -119,8 +140,33 @@ class IkSolver:
             status |= STATUS_UNREACHABLE
         if saturated or any(q[j] in (g.lower_mdeg[j], g.upper_mdeg[j]) for j in range(4)):
             status |= STATUS_CLAMPED
-        cycles = solve_cycles(t, steps, solves, projected)
+        cycles = solve_cycles(t, steps, solves, projected, reseeds)
         return IkSolution(status, (q[0], q[1], q[2], q[3]), (p.x_um, p.y_um, p.z_um), cycles)
+
+    def _refine(
+        self, seed: list[int], goal: tuple[int, int, int], c3_target: int | None, max_steps: int, slow: int
+    ) -> Pass:
+        """The refinement loop from one seed (its joints are not modified): it stops at STOP_UM2,
+        after ``max_steps`` steps once within REACH_TOL_UM, after ``slow`` steps in any case,
+        and when a step left the joints unchanged (every further step would repeat it)."""
+        t, g = self.tables, self.geom
+        q = list(seed)
+        steps = 0
+        solves = 0
+        reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
+        before = None
+        while True:
+            p = fk_parts(g, q, self._sin, self._seg_bits)
+            err2 = _err2(p, goal)
+            pitch_ok = c3_target is None or wrap180_mdeg(p.c3_mdeg - c3_target) == 0
+            if pitch_ok and err2 <= t.STOP_UM2:
+                break
+            if steps >= slow or (steps >= max_steps and err2 <= reach2) or q == before:
+                break
+            before = list(q)
+            solves += refine_step(g, t, q, p, goal, c3_target)
+            steps += 1
+        return Pass(q, p, err2, pitch_ok, steps, solves)
 
     def armik_solve(self, target_um, joints_mdeg_out: list) -> int:
         """Mirror of ``int armik_solve(const int32_t target_um[3], int32_t joints_mdeg[4])``."""

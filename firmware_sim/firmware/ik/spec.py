@@ -20,7 +20,7 @@ from dataclasses import dataclass
 ROUNDING = "half_up"  # ties round toward +infinity (intmath.round_shift, intmath.div_round)
 
 # Bump with any change of the tables' meaning: the firmware refuses tables of another format.
-TABLES_FORMAT = 1
+TABLES_FORMAT = 2  # 2: CYCLES_RESEED (the second seeds of issue 12)
 
 # A solve's status flags (IkSolution.status, armik_solve's return, fixed_vec's status).
 STATUS_REACHED = 0
@@ -161,16 +161,22 @@ KIN = KinSpec()
 REFINE = RefineSpec()
 
 # The tables' cycle coefficients (computed by ik_net/cost_model.py, written by the exporter):
-# cycles = BASE + NETWORK + (steps + 1) * FK + steps * STEP + solves * SOLVE + projected * PROJECT
-CYCLE_KEYS = ("CYCLES_BASE", "CYCLES_NETWORK", "CYCLES_FK", "CYCLES_STEP", "CYCLES_SOLVE", "CYCLES_PROJECT")
+# cycles = BASE + NETWORK + (steps + 1 + reseeds) * FK + steps * STEP + solves * SOLVE
+#          + projected * PROJECT + reseeds * RESEED
+CYCLE_KEYS = (
+    "CYCLES_BASE", "CYCLES_NETWORK", "CYCLES_FK", "CYCLES_STEP", "CYCLES_SOLVE", "CYCLES_PROJECT", "CYCLES_RESEED",
+)
 
 
-def solve_cycles(t, steps, solves, projected):
-    """Estimated Cortex-M4 cycles of one solve from the tables' coefficients and its path.
+def solve_cycles(t, steps, solves, projected, reseeds=0):
+    """Estimated Cortex-M4 cycles of one solve from the tables' coefficients and its path:
+    ``steps`` and ``solves`` summed over every pass, ``reseeds`` the passes after the first
+    (each starts with its own FK; ik/seeds.py).
 
     Plain ``+`` and ``*``: works on ints (the firmware) and on int64 arrays (fixed_vec);
     ``projected`` is a bool (or bool array)."""
     return (
-        t.CYCLES_BASE + t.CYCLES_NETWORK + (steps + 1) * t.CYCLES_FK
+        t.CYCLES_BASE + t.CYCLES_NETWORK + (steps + 1 + reseeds) * t.CYCLES_FK
         + steps * t.CYCLES_STEP + solves * t.CYCLES_SOLVE + projected * t.CYCLES_PROJECT
+        + reseeds * t.CYCLES_RESEED
     )

@@ -27,12 +27,12 @@
 #include <stdint.h>
 
 #define ARMIK_MODEL_HASH "4931624630d1e5ca"
-#define ARMIK_TABLE_HASH "af8fd7a1a8c751b7" /* hash of every constant of these tables */
+#define ARMIK_TABLE_HASH "99ff5e9947b26252" /* hash of every constant of these tables */
 #define ARMIK_ARM_HASH "15b17f76cc8f58fc"
 #define ARMIK_ARM_NAME "paper4dof-strict"
 
 /* Status flags returned by armik_solve (0 = target reached to ARMIK_REACH_TOL_UM). */
-#define ARMIK_TABLES_FORMAT 1
+#define ARMIK_TABLES_FORMAT 2
 #define ARMIK_OK 0
 #define ARMIK_UNREACHABLE 1 /* bit0: not reached; joints give the nearest point found */
 #define ARMIK_CLAMPED 2     /* bit1: a joint sits on a limit, or the target was saturated */

@@ -129,6 +129,10 @@ static const layer_t LAYERS[5] = {{3, 10, W_0, B_0, BL_0, RS_0}, {10, 10, W_1, B
 #define YAW_FRAC 20
 #define S_MAX ((int64_t)1099511627776LL)
 #define PITCH_LIMIT_MDEG ((int64_t)1073741824LL)
+#define HALF_TURN_MDEG 180000
+#define TURN_SLACK_MDEG 10000
+#define RESEED_STEP_BUDGET 36
+#define N_RESEEDS 5
 #define TANH_SEG_SHIFT 7
 #define TANH_ENTRIES 257
 #define SIN_ENTRIES 257
@@ -148,11 +152,12 @@ static const layer_t LAYERS[5] = {{3, 10, W_0, B_0, BL_0, RS_0}, {10, 10, W_1, B
 #define LAMBDA2_YAW_UM2 ((int64_t)4096LL)
 #define TARGET_LIMIT_UM ((int64_t)4194304LL)
 #define CYCLES_BASE 231
-#define CYCLES_NETWORK 8173
-#define CYCLES_FK 652
-#define CYCLES_STEP 440
-#define CYCLES_SOLVE 513
-#define CYCLES_PROJECT 2868
+#define CYCLES_NETWORK 8171
+#define CYCLES_FK 646
+#define CYCLES_STEP 465
+#define CYCLES_SOLVE 510
+#define CYCLES_PROJECT 6360
+#define CYCLES_RESEED 2748
 
 static const int32_t IN_MID_UM[3] = {
     96928, 97194, 151979
@@ -252,6 +257,12 @@ static const int32_t UPPER_MDEG[4] = {
 };
 
 /* ---- fixed-point primitives (firmware_sim/firmware/intmath.py; tie rule: half up) ------- */
+#if defined(__GNUC__)
+#define NOINLINE __attribute__((noinline)) /* several call sites, one copy: flash over speed */
+#else
+#define NOINLINE
+#endif
+
 static int64_t sat64(int64_t x, int64_t lo, int64_t hi) { return x < lo ? lo : (x > hi ? hi : x); }
 
 static int64_t round_shift(int64_t x, int shift) {
@@ -279,6 +290,21 @@ static int64_t recip_q30(int64_t den, int *shift) {
     if (d < 1) d = 1;
     *shift = s;
     return (int32_t)(((int32_t)1 << RECIP_FRAC) / d);
+}
+
+/* C99 num / den (truncating) for den > 0, by shift and subtract: no libgcc 64-bit divide
+ * (__aeabi_ldivmod and __udivmoddi4 would add 0.7 KiB of flash for the far-target path). */
+static NOINLINE int64_t div_trunc64(int64_t num, int64_t den) {
+    uint64_t n = num < 0 ? (uint64_t)0 - (uint64_t)num : (uint64_t)num, d = (uint64_t)den, q = 0, r = 0;
+    int b;
+    for (b = 63; b >= 0; b--) {
+        r = (r << 1) | ((n >> b) & 1u);
+        if (r >= d) {
+            r -= d;
+            q |= (uint64_t)1 << b;
+        }
+    }
+    return num < 0 ? -(int64_t)q : (int64_t)q;
 }
 
 static int64_t isqrt64(int64_t n) { /* 0 <= n < 2^62 */
@@ -396,9 +422,9 @@ static int project_to_reach(const int64_t t[3], int64_t goal[3]) {
         return 0;
     }
     d = isqrt64(d2);
-    goal[0] = vx * REACH_UM / d;
-    goal[1] = vy * REACH_UM / d;
-    goal[2] = D1_UM + vz * REACH_UM / d;
+    goal[0] = div_trunc64(vx * REACH_UM, d);
+    goal[1] = div_trunc64(vy * REACH_UM, d);
+    goal[2] = D1_UM + div_trunc64(vz * REACH_UM, d);
     return 1;
 }
 
@@ -441,17 +467,18 @@ static void planar_step_mdeg(int n, const int64_t *jr, const int64_t *jh, const 
     }
 }
 
-/* refine.stall_step_mdeg: every active step rounded to 0 mdeg -> the same solve on the one
- * active column with the largest |J_k . e| (ties: the first). Returns 1 when it ran a solve. */
+/* refine.stall_step_mdeg: every active step rounded to 0 mdeg, two or more columns active ->
+ * the same solve on the one active column with the largest |J_k . e| (ties: the first).
+ * Returns 1 when it ran a solve. */
 static int stall_step_mdeg(int n, const int64_t *jr, const int64_t *jh, const int *active, int64_t e_r,
                            int64_t e_h, int32_t *dq) {
-    int only[3] = {0, 0, 0}, k, best = -1, any = 0;
+    int only[3] = {0, 0, 0}, k, best = -1, n_active = 0;
     int64_t best_g = 0;
     for (k = 0; k < n; k++) {
         if (dq[k] != 0) return 0;
-        any |= active[k];
+        n_active += active[k];
     }
-    if (!any) return 0;
+    if (n_active < 2) return 0; /* on one column the stall step is the solve just run */
     for (k = 0; k < n; k++) {
         if (active[k]) {
             int64_t g = jr[k] * e_r + jh[k] * e_h;
@@ -517,57 +544,146 @@ static int refine_step(int32_t q[4], const fk_parts_t *p, const int64_t t[3], in
     return solves;
 }
 
+/* ---- second seeds (seeds.py) ------------------------------------------------------------ */
+/* seeds.turned_yaw_mdeg: the base yaw half a turn away, clamped to the limits; 0 when the
+ * clamp moves it more than TURN_SLACK_MDEG. */
+static int32_t sat32(int32_t x, int32_t lo, int32_t hi) { return x < lo ? lo : (x > hi ? hi : x); }
+
+static int turned_yaw_mdeg(int32_t yaw, int32_t *out) {
+    int32_t turned = yaw > 0 ? yaw - HALF_TURN_MDEG : yaw + HALF_TURN_MDEG;
+    *out = sat32(turned, LOWER_MDEG[0], UPPER_MDEG[0]);
+    return *out - turned <= TURN_SLACK_MDEG && turned - *out <= TURN_SLACK_MDEG;
+}
+
+/* The seeds of seeds.RESEEDS as operations on the first pass's joints, in this order: the yaw
+ * half a turn away (TURN), the shoulder and the elbow an eighth of their range off their
+ * limits (RELEASE, seeds.released_pitches), then each pitch joint mirrored (M1: c1 -> 180 deg
+ * - c1; M2, M3: q + off -> -(q + off)). Mirroring the pitches and then the wrist leaves the
+ * wrist as it was, so seed_other_branch_wrist is TURN | M1 | M2. */
+#define SEED_TURN 1
+#define SEED_RELEASE 2
+#define SEED_M1 4
+#define SEED_M2 8
+#define SEED_M3 16
+static const unsigned char SEED_OPS[N_RESEEDS] = {
+    SEED_TURN | SEED_M1 | SEED_M2,           /* seed_other_branch_wrist */
+    SEED_RELEASE | SEED_M3,                  /* seed_released */
+    SEED_TURN | SEED_M1 | SEED_M2 | SEED_M3, /* seed_other_branch */
+    SEED_M2 | SEED_M3,                       /* seed_elbow_mirrored */
+    SEED_TURN,                               /* seed_turned */
+};
+
+/* Seed number `which` from the first pass's joints, clamped to the limits; 0 when it does not
+ * exist for this arm (no yaw half a turn away). */
+static int make_seed(int which, const int32_t first[4], int32_t seed[4]) {
+    unsigned ops = SEED_OPS[which];
+    int i, exists = 1;
+    for (i = 0; i < 4; i++) seed[i] = first[i];
+    if (ops & SEED_TURN) exists = turned_yaw_mdeg(first[0], &seed[0]);
+    if (ops & SEED_RELEASE) {
+        for (i = 1; i < 3; i++) {
+            int32_t eighth = (UPPER_MDEG[i] - LOWER_MDEG[i]) >> 3;
+            seed[i] = sat32(seed[i], LOWER_MDEG[i] + eighth, UPPER_MDEG[i] - eighth);
+        }
+    }
+    if (ops & SEED_M1) seed[1] = HALF_TURN_MDEG - seed[1] - 2 * OFF_MDEG[1];
+    if (ops & SEED_M2) seed[2] = -seed[2] - 2 * OFF_MDEG[2];
+    if (ops & SEED_M3) seed[3] = -seed[3] - 2 * OFF_MDEG[3];
+    for (i = 0; i < 4; i++) seed[i] = sat32(seed[i], LOWER_MDEG[i], UPPER_MDEG[i]);
+    return exists;
+}
+
 /* ---- the solve (solver.py) ------------------------------------------------------------- */
+typedef struct { /* solver.Pass: where one refinement pass ended (its FK parts stay in refine) */
+    int32_t q[4];
+    int64_t x, y, z, err2;
+    int pitch_ok, steps, solves;
+} pass_t;
+
+/* solver.IkSolver._refine: the refinement loop from the seed in r->q (moved in place), at most
+ * `slow` steps; it also stops when a step left the joints unchanged. */
+static NOINLINE void refine(const int64_t goal[3], int has_pitch, int32_t c3_target, int max_steps, int slow, pass_t *r) {
+    int64_t reach2 = (int64_t)ARMIK_REACH_TOL_UM * ARMIK_REACH_TOL_UM;
+    int32_t before[4];
+    fk_parts_t p;
+    int i;
+    for (i = 0; i < 4; i++) before[i] = r->q[i];
+    r->steps = 0;
+    r->solves = 0;
+    for (;;) {
+        int64_t ex, ey, ez;
+        fk_parts(r->q, &p);
+        ex = goal[0] - p.x;
+        ey = goal[1] - p.y;
+        ez = goal[2] - p.z;
+        r->err2 = ex * ex + ey * ey + ez * ez;
+        r->pitch_ok = !has_pitch || wrap180_mdeg(p.c3 - c3_target) == 0;
+        if (r->pitch_ok && r->err2 <= STOP_UM2) break;
+        if (r->steps >= slow || (r->steps >= max_steps && r->err2 <= reach2)) break;
+        if (r->steps > 0 && before[0] == r->q[0] && before[1] == r->q[1] && before[2] == r->q[2] && before[3] == r->q[3])
+            break;
+        for (i = 0; i < 4; i++) before[i] = r->q[i];
+        r->solves += refine_step(r->q, &p, goal, has_pitch, c3_target);
+        r->steps++;
+    }
+    r->x = p.x;
+    r->y = p.y;
+    r->z = p.z;
+}
+
 int armik_solve_ex(const int32_t target_um[3], const int32_t *pitch_mdeg, int32_t joints_mdeg[4],
                    int32_t reached_um[3], int32_t *cycles) {
-    int64_t t[3], goal[3], err2 = 0, reach2 = (int64_t)ARMIK_REACH_TOL_UM * ARMIK_REACH_TOL_UM;
-    int32_t q[4], c3_target = 0;
-    int saturated = 0, has_pitch = pitch_mdeg != 0, max_steps = MAX_STEPS, steps = 0, solves = 0, projected;
-    int pitch_ok = 1, status = ARMIK_OK, i;
-    fk_parts_t p;
+    int64_t t[3], goal[3], err2, reach2 = (int64_t)ARMIK_REACH_TOL_UM * ARMIK_REACH_TOL_UM;
+    int32_t c3_target = 0;
+    int saturated = 0, has_pitch = pitch_mdeg != 0, max_steps = MAX_STEPS, steps = 0, solves = 0, reseeds = 0;
+    int projected, status = ARMIK_OK, i, k, left = RESEED_STEP_BUDGET;
+    pass_t first, best, run;
     for (i = 0; i < 3; i++) {
         t[i] = sat64(target_um[i], -TARGET_LIMIT_UM, TARGET_LIMIT_UM);
         if (t[i] != target_um[i]) saturated = 1;
     }
     projected = project_to_reach(t, goal);
-    network(goal, q);
-    for (i = 0; i < 4; i++) q[i] = (int32_t)sat64(q[i], LOWER_MDEG[i], UPPER_MDEG[i]);
+    network(goal, first.q);
+    for (i = 0; i < 4; i++) first.q[i] = (int32_t)sat64(first.q[i], LOWER_MDEG[i], UPPER_MDEG[i]);
     if (has_pitch) {
         c3_target = SGN * wrap180_mdeg((int32_t)sat64(*pitch_mdeg, -PITCH_LIMIT_MDEG, PITCH_LIMIT_MDEG));
-        q[3] = slaved_wrist_mdeg(q, c3_target);
+        first.q[3] = slaved_wrist_mdeg(first.q, c3_target);
         max_steps = MAX_STEPS_PITCH;
     }
-    for (;;) {
-        int64_t ex, ey, ez;
-        fk_parts(q, &p);
-        ex = goal[0] - p.x;
-        ey = goal[1] - p.y;
-        ez = goal[2] - p.z;
-        err2 = ex * ex + ey * ey + ez * ez;
-        pitch_ok = !has_pitch || wrap180_mdeg(p.c3 - c3_target) == 0;
-        if (pitch_ok && err2 <= STOP_UM2) break;
-        if (steps >= max_steps && (steps >= MAX_STEPS_SLOW || err2 <= reach2)) break;
-        solves += refine_step(q, &p, goal, has_pitch, c3_target);
-        steps++;
+    refine(goal, has_pitch, c3_target, max_steps, max_steps > MAX_STEPS_SLOW ? max_steps : MAX_STEPS_SLOW, &first);
+    best = first;
+    steps = first.steps;
+    solves = first.solves;
+    /* a position target the first pass did not reach: the second seeds (seeds.py) while the
+     * step budget lasts; run starts from first.q, the first pass's end (refine moved it) */
+    for (k = 0; k < N_RESEEDS && !has_pitch && !projected && best.err2 > reach2 && left > 0; k++) {
+        if (!make_seed(k, first.q, run.q)) continue;
+        refine(goal, 0, 0, max_steps, left < MAX_STEPS_SLOW ? left : MAX_STEPS_SLOW, &run);
+        left -= run.steps;
+        reseeds++;
+        steps += run.steps;
+        solves += run.solves;
+        if (run.err2 < best.err2) best = run;
     }
+    err2 = best.err2;
     if (projected) {
-        int64_t ex = t[0] - p.x, ey = t[1] - p.y, ez = t[2] - p.z;
+        int64_t ex = t[0] - best.x, ey = t[1] - best.y, ez = t[2] - best.z;
         err2 = ex * ex + ey * ey + ez * ez;
     }
-    if (err2 > reach2 || !pitch_ok) status |= ARMIK_UNREACHABLE;
+    if (err2 > reach2 || !best.pitch_ok) status |= ARMIK_UNREACHABLE;
     for (i = 0; i < 4; i++) {
-        if (q[i] == LOWER_MDEG[i] || q[i] == UPPER_MDEG[i]) saturated = 1;
-        joints_mdeg[i] = q[i];
+        if (best.q[i] == LOWER_MDEG[i] || best.q[i] == UPPER_MDEG[i]) saturated = 1;
+        joints_mdeg[i] = best.q[i];
     }
     if (saturated) status |= ARMIK_CLAMPED;
     if (reached_um) {
-        reached_um[0] = (int32_t)p.x;
-        reached_um[1] = (int32_t)p.y;
-        reached_um[2] = (int32_t)p.z;
+        reached_um[0] = (int32_t)best.x;
+        reached_um[1] = (int32_t)best.y;
+        reached_um[2] = (int32_t)best.z;
     }
     if (cycles)
-        *cycles = CYCLES_BASE + CYCLES_NETWORK + (steps + 1) * CYCLES_FK + steps * CYCLES_STEP + solves * CYCLES_SOLVE +
-                  (projected ? CYCLES_PROJECT : 0);
+        *cycles = CYCLES_BASE + CYCLES_NETWORK + (steps + 1 + reseeds) * CYCLES_FK + steps * CYCLES_STEP +
+                  solves * CYCLES_SOLVE + (projected ? CYCLES_PROJECT : 0) + reseeds * CYCLES_RESEED;
     return status;
 }
 

@@ -27,12 +27,12 @@
 #include <stdint.h>
 
 #define ARMIK_MODEL_HASH "c452e2c6caca33c4"
-#define ARMIK_TABLE_HASH "2ef9e7fd4eba59c3" /* hash of every constant of these tables */
+#define ARMIK_TABLE_HASH "410377f67b7abf67" /* hash of every constant of these tables */
 #define ARMIK_ARM_HASH "16ec8cd673a91426"
 #define ARMIK_ARM_NAME "paper4dof"
 
 /* Status flags returned by armik_solve (0 = target reached to ARMIK_REACH_TOL_UM). */
-#define ARMIK_TABLES_FORMAT 1
+#define ARMIK_TABLES_FORMAT 2
 #define ARMIK_OK 0
 #define ARMIK_UNREACHABLE 1 /* bit0: not reached; joints give the nearest point found */
 #define ARMIK_CLAMPED 2     /* bit1: a joint sits on a limit, or the target was saturated */
