@@ -52,10 +52,13 @@ def div_trunc(num: np.ndarray, den: np.ndarray) -> np.ndarray:
 
 
 def bit_length(x: np.ndarray) -> np.ndarray:
-    """int.bit_length of non-negative int64 values (float estimate, corrected exactly)."""
-    b = np.frexp(x.astype(np.float64))[1].astype(I64)  # may be one too high near 2^k
-    b = np.where((b > 0) & ((x >> np.maximum(b - 1, 0)) == 0), b - 1, b)
-    return np.where((x >> b) != 0, b + 1, b)
+    """int.bit_length of non-negative int64 values (float estimate, corrected exactly).
+
+    The conversion to float64 rounds to nearest: it can only carry x up to the next power
+    of two (frexp's exponent one too high), never below 2^(bit_length - 1), so one correction
+    downwards is exact."""
+    b = np.frexp(x.astype(np.float64))[1].astype(I64)
+    return b - ((x >> np.maximum(b - 1, 0)) == 0) * (b > 0)
 
 
 def recip_q30(den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -171,6 +174,11 @@ class VecSolver:
             (b + h + (lim << r)).astype(np.float64) for b, h, r in zip(self.b, self.rhalf, self.rshift, strict=True)
         ]
         self._scale = [np.ldexp(1.0, -r.astype(np.int32)) for r in self.rshift]
+        # the per-channel 2^-r folded into the weights and the bias: multiplying by a power of
+        # two is exact in float64 (no under- or overflow here), so x @ (w 2^-r) + b 2^-r is
+        # bit for bit (x @ w + b) 2^-r, one pass over the (block, width) array fewer
+        self._w_scaled = [w * s for w, s in zip(self.w, self._scale, strict=True)]
+        self._bias_scaled = [b * s for b, s in zip(self._bias_half, self._scale, strict=True)]
         self.lower = np.asarray(self.g.lower_mdeg, dtype=I64)
         self.upper = np.asarray(self.g.upper_mdeg, dtype=I64)
         # Speed: the kernels are pure functions of a bounded integer input, so tabulate them
@@ -205,9 +213,8 @@ class VecSolver:
             # == (acc + 2^(s-1)) >> s; then sat32 and the tanh clamp in one clip
             # (the table offset is folded into the bias: index = pre + 8.0 in Q12; clipping
             # before the float -> int truncation equals floor-then-clip for integer bounds)
-            v = x @ self.w[k]
-            v += self._bias_half[k]
-            v *= self._scale[k]
+            v = x @ self._w_scaled[k]
+            v += self._bias_scaled[k]
             # |v| < 2^47, so the int conversion is exact enough to index; for the integer
             # bounds 0 and 2 * off, truncate-then-clip (np.take) equals floor-then-clip
             x = np.take(self._tanh_full_f, v.astype(np.intp), mode="clip")
@@ -336,27 +343,35 @@ class VecSolver:
                 live = live[np.logical_or.reduce(pk)]
             for k in range(n):
                 dq[k][todo] = d_sub[k]
-        active = [np.ones(m, dtype=bool) for _ in range(n)]
-        if len(todo):
-            for k in range(n):
-                active[k][todo] = act[k]
-        self._stall(jr, jh, active, e_r, e_h, dq, solves)
+        self._stall(jr, jh, todo, act if len(todo) else None, e_r, e_h, dq, solves)
         for k in range(n):
             q[k + 1] = np.minimum(np.maximum(q[k + 1] + dq[k], lo[k + 1]), hi[k + 1])
         if c3_target is not None:
             q[3] = self._slaved_wrist(q[1], q[2], c3_target)
         return solves
 
-    def _stall(self, jr, jh, active, e_r, e_h, dq, solves) -> None:
+    def _stall(self, jr, jh, todo, act, e_r, e_h, dq, solves) -> None:
         """refine.stall_step_mdeg on the rows whose every step rounded to 0 with two or more
-        columns active (dq, solves in place)."""
+        columns active (dq, solves in place). Every column is active but on the rows ``todo``
+        (sorted), whose active columns are ``act`` (None when todo is empty)."""
         n = len(jr)
-        stall = ~np.logical_or.reduce([d != 0 for d in dq]) & (np.sum(active, axis=0) > 1)
-        rows = np.flatnonzero(stall)
+        rows = np.flatnonzero(~np.logical_or.reduce([d != 0 for d in dq]))  # few: test those only
+        if not len(rows):
+            return
+        active = [np.ones(len(rows), dtype=bool) for _ in range(n)]
+        if act is not None:  # the frozen columns of the stalled rows among todo
+            at = np.searchsorted(todo, rows)
+            hit = at < len(todo)
+            hit[hit] = todo[at[hit]] == rows[hit]
+            for k in range(n):
+                active[k][hit] = act[k][at[hit]]
+        keep = np.sum(active, axis=0) > 1
+        rows = rows[keep]
+        active = [a[keep] for a in active]
         if not len(rows):
             return
         solves[rows] += 1  # one solve per stalled row, even when its step is zero too
-        g = np.stack([np.abs(jr[k][rows] * e_r[rows] + jh[k][rows] * e_h[rows]) * active[k][rows] for k in range(n)])
+        g = np.stack([np.abs(jr[k][rows] * e_r[rows] + jh[k][rows] * e_h[rows]) * active[k] for k in range(n)])
         best = np.argmax(g, axis=0)  # the first of equal maxima, as refine.py's strict >
         rows, best = rows[g.max(axis=0) > 0], best[g.max(axis=0) > 0]
         if not len(rows):
@@ -598,8 +613,8 @@ class VecSolver:
                     before = [c[go] for c in before]
                 if c3t is not None:
                     c3t = c3t[go]
-                p = VecFk(
-                    p.x[go], p.y[go], p.z[go], p.r[go], p.cy[go], p.sy[go], p.c3[go],
+                p = VecFk(  # c3 is read by the stop test only
+                    p.x[go], p.y[go], p.z[go], p.r[go], p.cy[go], p.sy[go], None,
                     tuple(c[go] for c in p.ac), tuple(c[go] for c in p.as_),
                 )
             if pause is not None and steps >= pause:
