@@ -355,7 +355,10 @@ class VecSolver:
         columns active (dq, solves in place). Every column is active but on the rows ``todo``
         (sorted), whose active columns are ``act`` (None when todo is empty)."""
         n = len(jr)
-        rows = np.flatnonzero(~np.logical_or.reduce([d != 0 for d in dq]))  # few: test those only
+        moved = dq[0] | dq[1] if n > 1 else dq[0].copy()
+        for d in dq[2:]:
+            moved |= d
+        rows = np.flatnonzero(moved == 0)  # few: test those only
         if not len(rows):
             return
         active = [np.ones(len(rows), dtype=bool) for _ in range(n)]
@@ -594,6 +597,11 @@ class VecSolver:
             if before is not None:  # the last step left the joints unchanged
                 stop |= (q[0] == before[0]) & (q[1] == before[1]) & (q[2] == before[2]) & (q[3] == before[3])
             if stop.any():
+                # row numbers once, then integer gathers: a boolean mask is rescanned by
+                # every one of the ~25 arrays it selects from
+                sel = np.flatnonzero(stop)
+                go = np.flatnonzero(~stop)
+                stop = sel
                 done = idx[stop]
                 for j in range(4):
                     out["q"][j][done] = q[j][stop]
@@ -603,8 +611,7 @@ class VecSolver:
                     out["pitch_ok"][done] = pitch_ok[stop]
                 out["steps"][done] = steps
                 out["solves"][done] = solves[stop]
-                go = ~stop
-                if not go.any():
+                if not len(go):
                     return None
                 idx = idx[go]
                 q = [c[go] for c in q]
