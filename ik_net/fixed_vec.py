@@ -198,6 +198,9 @@ class VecSolver:
         self._ang_off = -a_min
         self._sin_full = sin_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
         self._cos_full = cos_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
+        # the yaw's range only, as int64 (no conversion per FK); the pitch angles keep int32
+        self._sin_full64 = self._sin_full.astype(I64)
+        self._cos_full64 = self._cos_full.astype(I64)
 
     # -- network (nn.network_mdeg) -----------------------------------------------------------
     def network_mdeg(self, target_um: np.ndarray, block: int = 4096) -> np.ndarray:
@@ -227,14 +230,15 @@ class VecSolver:
     def fk_cols(self, q0, q1, q2, q3) -> VecFk:
         g, off = self.g, self._ang_off  # joints are inside the limits: angles are in the table
         yaw = q0 + (g.off_mdeg[0] + off)
-        cy = self._cos_full[yaw].astype(I64)
-        sy = self._sin_full[yaw].astype(I64)
+        cy = self._cos_full64.take(yaw)  # the yaw's sin/cos are used as int64 operands
+        sy = self._sin_full64.take(yaw)
         c1 = q1 + (g.off_mdeg[1] + off)
         c2 = c1 + q2 + g.off_mdeg[2]
         c3 = c2 + q3 + g.off_mdeg[3]
         a = [I64(v) for v in g.a_um]  # int64 scalars: int32 table values promote to int64
-        ac = (a[0] * self._cos_full[c1], a[1] * self._cos_full[c2], a[2] * self._cos_full[c3])
-        as_ = (a[0] * self._sin_full[c1], a[1] * self._sin_full[c2], a[2] * self._sin_full[c3])
+        cos, sin = self._cos_full, self._sin_full
+        ac = (a[0] * cos.take(c1), a[1] * cos.take(c2), a[2] * cos.take(c3))
+        as_ = (a[0] * sin.take(c1), a[1] * sin.take(c2), a[2] * sin.take(c3))
         r_q30 = ac[0] + ac[1] + ac[2] + (g.a1_um << TRIG_FRAC)
         h_q30 = as_[0] + as_[1] + as_[2]
         r_q8 = round_shift(r_q30, TRIG_FRAC - KIN.r_frac)
