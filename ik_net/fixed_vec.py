@@ -16,7 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_sim.firmware.ik import seeds
 from firmware_sim.firmware.ik.kin import ArmGeom, arm_geom
+from firmware_sim.firmware.ik.seeds import HALF_TURN_MDEG, TURN_SLACK_MDEG
 from firmware_sim.firmware.ik.spec import (
     KIN,
     NETWORK,
@@ -50,10 +52,13 @@ def div_trunc(num: np.ndarray, den: np.ndarray) -> np.ndarray:
 
 
 def bit_length(x: np.ndarray) -> np.ndarray:
-    """int.bit_length of non-negative int64 values (float estimate, corrected exactly)."""
-    b = np.frexp(x.astype(np.float64))[1].astype(I64)  # may be one too high near 2^k
-    b = np.where((b > 0) & ((x >> np.maximum(b - 1, 0)) == 0), b - 1, b)
-    return np.where((x >> b) != 0, b + 1, b)
+    """int.bit_length of non-negative int64 values (float estimate, corrected exactly).
+
+    The conversion to float64 rounds to nearest: it can only carry x up to the next power
+    of two (frexp's exponent one too high), never below 2^(bit_length - 1), so one correction
+    downwards is exact."""
+    b = np.frexp(x.astype(np.float64))[1].astype(I64)
+    return b - ((x >> np.maximum(b - 1, 0)) == 0) * (b > 0)
 
 
 def recip_q30(den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -169,6 +174,11 @@ class VecSolver:
             (b + h + (lim << r)).astype(np.float64) for b, h, r in zip(self.b, self.rhalf, self.rshift, strict=True)
         ]
         self._scale = [np.ldexp(1.0, -r.astype(np.int32)) for r in self.rshift]
+        # the per-channel 2^-r folded into the weights and the bias: multiplying by a power of
+        # two is exact in float64 (no under- or overflow here), so x @ (w 2^-r) + b 2^-r is
+        # bit for bit (x @ w + b) 2^-r, one pass over the (block, width) array fewer
+        self._w_scaled = [w * s for w, s in zip(self.w, self._scale, strict=True)]
+        self._bias_scaled = [b * s for b, s in zip(self._bias_half, self._scale, strict=True)]
         self.lower = np.asarray(self.g.lower_mdeg, dtype=I64)
         self.upper = np.asarray(self.g.upper_mdeg, dtype=I64)
         # Speed: the kernels are pure functions of a bounded integer input, so tabulate them
@@ -188,6 +198,9 @@ class VecSolver:
         self._ang_off = -a_min
         self._sin_full = sin_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
         self._cos_full = cos_bam_q30_vec(bam, self.sin, tables.SIN_SEG_BITS).astype(np.int32)
+        # the yaw's range only, as int64 (no conversion per FK); the pitch angles keep int32
+        self._sin_full64 = self._sin_full.astype(I64)
+        self._cos_full64 = self._cos_full.astype(I64)
 
     # -- network (nn.network_mdeg) -----------------------------------------------------------
     def network_mdeg(self, target_um: np.ndarray, block: int = 4096) -> np.ndarray:
@@ -203,9 +216,8 @@ class VecSolver:
             # == (acc + 2^(s-1)) >> s; then sat32 and the tanh clamp in one clip
             # (the table offset is folded into the bias: index = pre + 8.0 in Q12; clipping
             # before the float -> int truncation equals floor-then-clip for integer bounds)
-            v = x @ self.w[k]
-            v += self._bias_half[k]
-            v *= self._scale[k]
+            v = x @ self._w_scaled[k]
+            v += self._bias_scaled[k]
             # |v| < 2^47, so the int conversion is exact enough to index; for the integer
             # bounds 0 and 2 * off, truncate-then-clip (np.take) equals floor-then-clip
             x = np.take(self._tanh_full_f, v.astype(np.intp), mode="clip")
@@ -218,14 +230,15 @@ class VecSolver:
     def fk_cols(self, q0, q1, q2, q3) -> VecFk:
         g, off = self.g, self._ang_off  # joints are inside the limits: angles are in the table
         yaw = q0 + (g.off_mdeg[0] + off)
-        cy = self._cos_full[yaw].astype(I64)
-        sy = self._sin_full[yaw].astype(I64)
+        cy = self._cos_full64.take(yaw)  # the yaw's sin/cos are used as int64 operands
+        sy = self._sin_full64.take(yaw)
         c1 = q1 + (g.off_mdeg[1] + off)
         c2 = c1 + q2 + g.off_mdeg[2]
         c3 = c2 + q3 + g.off_mdeg[3]
         a = [I64(v) for v in g.a_um]  # int64 scalars: int32 table values promote to int64
-        ac = (a[0] * self._cos_full[c1], a[1] * self._cos_full[c2], a[2] * self._cos_full[c3])
-        as_ = (a[0] * self._sin_full[c1], a[1] * self._sin_full[c2], a[2] * self._sin_full[c3])
+        cos, sin = self._cos_full, self._sin_full
+        ac = (a[0] * cos.take(c1), a[1] * cos.take(c2), a[2] * cos.take(c3))
+        as_ = (a[0] * sin.take(c1), a[1] * sin.take(c2), a[2] * sin.take(c3))
         r_q30 = ac[0] + ac[1] + ac[2] + (g.a1_um << TRIG_FRAC)
         h_q30 = as_[0] + as_[1] + as_[2]
         r_q8 = round_shift(r_q30, TRIG_FRAC - KIN.r_frac)
@@ -334,26 +347,38 @@ class VecSolver:
                 live = live[np.logical_or.reduce(pk)]
             for k in range(n):
                 dq[k][todo] = d_sub[k]
-        active = [np.ones(m, dtype=bool) for _ in range(n)]
-        if len(todo):
-            for k in range(n):
-                active[k][todo] = act[k]
-        self._stall(jr, jh, active, e_r, e_h, dq, solves)
+        self._stall(jr, jh, todo, act if len(todo) else None, e_r, e_h, dq, solves)
         for k in range(n):
             q[k + 1] = np.minimum(np.maximum(q[k + 1] + dq[k], lo[k + 1]), hi[k + 1])
         if c3_target is not None:
             q[3] = self._slaved_wrist(q[1], q[2], c3_target)
         return solves
 
-    def _stall(self, jr, jh, active, e_r, e_h, dq, solves) -> None:
-        """refine.stall_step_mdeg on the rows whose every step rounded to 0 (dq, solves in place)."""
+    def _stall(self, jr, jh, todo, act, e_r, e_h, dq, solves) -> None:
+        """refine.stall_step_mdeg on the rows whose every step rounded to 0 with two or more
+        columns active (dq, solves in place). Every column is active but on the rows ``todo``
+        (sorted), whose active columns are ``act`` (None when todo is empty)."""
         n = len(jr)
-        stall = ~np.logical_or.reduce([d != 0 for d in dq]) & np.logical_or.reduce(active)
-        rows = np.flatnonzero(stall)
+        moved = dq[0] | dq[1] if n > 1 else dq[0].copy()
+        for d in dq[2:]:
+            moved |= d
+        rows = np.flatnonzero(moved == 0)  # few: test those only
+        if not len(rows):
+            return
+        active = [np.ones(len(rows), dtype=bool) for _ in range(n)]
+        if act is not None:  # the frozen columns of the stalled rows among todo
+            at = np.searchsorted(todo, rows)
+            hit = at < len(todo)
+            hit[hit] = todo[at[hit]] == rows[hit]
+            for k in range(n):
+                active[k][hit] = act[k][at[hit]]
+        keep = np.sum(active, axis=0) > 1
+        rows = rows[keep]
+        active = [a[keep] for a in active]
         if not len(rows):
             return
         solves[rows] += 1  # one solve per stalled row, even when its step is zero too
-        g = np.stack([np.abs(jr[k][rows] * e_r[rows] + jh[k][rows] * e_h[rows]) * active[k][rows] for k in range(n)])
+        g = np.stack([np.abs(jr[k][rows] * e_r[rows] + jh[k][rows] * e_h[rows]) * active[k] for k in range(n)])
         best = np.argmax(g, axis=0)  # the first of equal maxima, as refine.py's strict >
         rows, best = rows[g.max(axis=0) > 0], best[g.max(axis=0) > 0]
         if not len(rows):
@@ -377,7 +402,8 @@ class VecSolver:
 
     def solve_detail(self, targets_um: np.ndarray, pitch_mdeg: np.ndarray | None = None, chunk: int = 16384):
         """As solve, plus the path each solve took: (status, joints, reached, cycles, steps,
-        solves, projected), for the cost model.
+        solves, projected, reseeds), for the cost model (steps and solves summed over the
+        passes; reseeds: the passes from a second seed).
 
         Every row's arithmetic is independent of the others, so rows are free to move between
         batches: each chunk runs its first MAX_STEPS steps, and the few rows still unsolved then
@@ -400,36 +426,10 @@ class VecSolver:
             c3t = g.sgn * wrap180_vec(np.minimum(np.maximum(pm, -lim_p), lim_p))
             qn[:, 3] = self._slaved_wrist(qn[:, 1], qn[:, 2], c3t)
             max_steps = t.MAX_STEPS_PITCH
-        out = {
-            "q": [np.empty(n, dtype=I64) for _ in range(4)],
-            "r": [np.empty(n, dtype=I64) for _ in range(3)],
-            "err2": np.empty(n, dtype=I64),
-            "pitch_ok": np.ones(n, dtype=bool),
-            "steps": np.zeros(n, dtype=I64),
-            "solves": np.zeros(n, dtype=I64),
-        }
-        pause = t.MAX_STEPS
-        pending = []
-        for i in range(0, n, chunk):
-            rows = {
-                "idx": np.arange(i, min(i + chunk, n)),
-                "q": [qn[i : i + chunk, j].copy() for j in range(4)],
-                "goal": [goal[i : i + chunk, j].copy() for j in range(3)],
-                "c3t": None if c3t is None else c3t[i : i + chunk],
-                "solves": np.zeros(min(chunk, n - i), dtype=I64),
-            }
-            left = self._iterate(rows, 0, pause, max_steps, out)
-            if left is not None:
-                pending.append(left)
-        if pending:
-            rows = {
-                "idx": np.concatenate([r["idx"] for r in pending]),
-                "q": [np.concatenate([r["q"][j] for r in pending]) for j in range(4)],
-                "goal": [np.concatenate([r["goal"][j] for r in pending]) for j in range(3)],
-                "c3t": None if c3t is None else np.concatenate([r["c3t"] for r in pending]),
-                "solves": np.concatenate([r["solves"] for r in pending]),
-            }
-            self._iterate(rows, pause, None, max_steps, out)
+        out = self._refine_rows(qn, goal, c3t, max_steps, max(max_steps, t.MAX_STEPS_SLOW), chunk)
+        reseeds = np.zeros(n, dtype=I64)
+        if c3t is None:
+            self._reseed(goal, projected, max_steps, chunk, out, reseeds)
         qo = np.stack(out["q"], axis=1)
         reached = np.stack(out["r"], axis=1)
         err2 = out["err2"]
@@ -441,8 +441,140 @@ class VecSolver:
         on_limit = ((qo == self.lower) | (qo == self.upper)).any(axis=1)
         status |= np.where(saturated | on_limit, STATUS_CLAMPED, 0)
         steps, solves = out["steps"], out["solves"]
-        cycles = solve_cycles(t, steps, solves, projected)
-        return status.astype(I64), qo, reached, cycles, steps, solves, projected
+        cycles = solve_cycles(t, steps, solves, projected, reseeds)
+        return status.astype(I64), qo, reached, cycles, steps, solves, projected, reseeds
+
+    def _refine_rows(self, qn: np.ndarray, goal: np.ndarray, c3t, max_steps: int, slow, chunk: int) -> dict:
+        """The refinement loop from the seeds qn (N, 4) towards goal (N, 3): the end of every
+        row's pass (joints, reached point, err2, pitch_ok, steps, solves); ``slow``: the
+        pass's step limit (solver.IkSolver._refine), an int or one per row."""
+        n = len(qn)
+        slow = np.broadcast_to(np.asarray(slow, dtype=I64), (n,))
+        out = {
+            "q": [np.empty(n, dtype=I64) for _ in range(4)],
+            "r": [np.empty(n, dtype=I64) for _ in range(3)],
+            "err2": np.empty(n, dtype=I64),
+            "pitch_ok": np.ones(n, dtype=bool),
+            "steps": np.zeros(n, dtype=I64),
+            "solves": np.zeros(n, dtype=I64),
+        }
+        pause = self.t.MAX_STEPS
+        pending = []
+        for i in range(0, n, chunk):
+            rows = {
+                "idx": np.arange(i, min(i + chunk, n)),
+                "q": [qn[i : i + chunk, j].copy() for j in range(4)],
+                "goal": [goal[i : i + chunk, j].copy() for j in range(3)],
+                "c3t": None if c3t is None else c3t[i : i + chunk],
+                "solves": np.zeros(min(chunk, n - i), dtype=I64),
+                "slow": slow[i : i + chunk],
+                "before": None,
+            }
+            left = self._iterate(rows, 0, pause, max_steps, out)
+            if left is not None:
+                pending.append(left)
+        if pending:
+            rows = {
+                "idx": np.concatenate([r["idx"] for r in pending]),
+                "q": [np.concatenate([r["q"][j] for r in pending]) for j in range(4)],
+                "goal": [np.concatenate([r["goal"][j] for r in pending]) for j in range(3)],
+                "c3t": None if c3t is None else np.concatenate([r["c3t"] for r in pending]),
+                "solves": np.concatenate([r["solves"] for r in pending]),
+                "slow": np.concatenate([r["slow"] for r in pending]),
+                "before": [np.concatenate([r["before"][j] for r in pending]) for j in range(4)],
+            }
+            self._iterate(rows, pause, None, max_steps, out)
+        return out
+
+    def _reseed(self, goal, projected, max_steps: int, chunk: int, out: dict, reseeds) -> None:
+        """solver.IkSolver.solve's second seeds (ik/seeds.py) for the position targets inside
+        the reach sphere the first pass did not reach; out and reseeds are updated in place."""
+        reach2 = self.t.REACH_TOL_UM * self.t.REACH_TOL_UM
+        todo = np.flatnonzero((out["err2"] > reach2) & ~projected)
+        if not len(todo):
+            return
+        first = np.stack(out["q"], axis=1)[todo]
+        pos = np.arange(len(todo))  # rows of first still to do
+        left = np.full(len(todo), seeds.RESEED_STEP_BUDGET, dtype=I64)  # steps left, per row
+        makers = (self._seed_other_branch_wrist, self._seed_released, self._seed_other_branch,
+                  self._seed_elbow_mirrored, self._seed_turned)
+        for make_seed in makers:
+            seed, exists = make_seed(first[pos])
+            use = pos[exists]
+            rows = todo[use]
+            if len(rows):
+                seed = np.clip(seed[exists], self.lower, self.upper)
+                slow = np.minimum(left[use], self.t.MAX_STEPS_SLOW)
+                run = self._refine_rows(seed, goal[rows], None, max_steps, slow, chunk)
+                left[use] -= run["steps"]
+                reseeds[rows] += 1
+                out["steps"][rows] += run["steps"]
+                out["solves"][rows] += run["solves"]
+                better = run["err2"] < out["err2"][rows]
+                won = rows[better]
+                for j in range(4):
+                    out["q"][j][won] = run["q"][j][better]
+                for j in range(3):
+                    out["r"][j][won] = run["r"][j][better]
+                out["err2"][won] = run["err2"][better]
+            pos = pos[(out["err2"][todo[pos]] > reach2) & (left[pos] > 0)]
+            if not len(pos):
+                return
+
+    # -- second seeds (ik/seeds.py): first pass's (N, 4) joints -> (seed, exists (N,)) -------
+    def _turned_yaw(self, yaw):
+        """seeds.turned_yaw_mdeg: (yaw, exists)."""
+        turned = np.where(yaw > 0, yaw - HALF_TURN_MDEG, yaw + HALF_TURN_MDEG)
+        inside = np.minimum(np.maximum(turned, self.g.lower_mdeg[0]), self.g.upper_mdeg[0])
+        return inside, np.abs(inside - turned) <= TURN_SLACK_MDEG
+
+    def _mirrored_pitches(self, q):
+        off = self.g.off_mdeg
+        m = q.copy()
+        m[:, 1] = HALF_TURN_MDEG - q[:, 1] - 2 * off[1]
+        m[:, 2] = -q[:, 2] - 2 * off[2]
+        m[:, 3] = -q[:, 3] - 2 * off[3]
+        return m
+
+    def _mirrored_wrist(self, q):
+        m = q.copy()
+        m[:, 3] = -q[:, 3] - 2 * self.g.off_mdeg[3]
+        return m
+
+    def _released_pitches(self, q):
+        eighth = (self.upper - self.lower) >> 3
+        m = q.copy()
+        m[:, 1:3] = np.minimum(np.maximum(q[:, 1:3], (self.lower + eighth)[1:3]), (self.upper - eighth)[1:3])
+        return m
+
+    def _other_branch(self, q):
+        yaw, exists = self._turned_yaw(q[:, 0])
+        m = self._mirrored_pitches(q)
+        m[:, 0] = yaw
+        return m, exists
+
+    def _seed_other_branch_wrist(self, first):
+        m, exists = self._other_branch(first)
+        return self._mirrored_wrist(m), exists
+
+    def _seed_released(self, first):
+        return self._mirrored_wrist(self._released_pitches(first)), np.ones(len(first), dtype=bool)
+
+    def _seed_other_branch(self, first):
+        return self._other_branch(first)
+
+    def _seed_elbow_mirrored(self, first):
+        off = self.g.off_mdeg
+        m = first.copy()
+        m[:, 2] = -first[:, 2] - 2 * off[2]
+        m[:, 3] = -first[:, 3] - 2 * off[3]
+        return m, np.ones(len(first), dtype=bool)
+
+    def _seed_turned(self, first):
+        yaw, exists = self._turned_yaw(first[:, 0])
+        m = first.copy()
+        m[:, 0] = yaw
+        return m, exists
 
     def _iterate(self, rows: dict, steps: int, pause: int | None, max_steps: int, out: dict) -> dict | None:
         """The solver's loop (solver.IkSolver.solve) for a batch of rows, from ``steps`` on;
@@ -453,6 +585,7 @@ class VecSolver:
         t = self.t
         reach2 = t.REACH_TOL_UM * t.REACH_TOL_UM
         idx, q, c3t, solves = rows["idx"], rows["q"], rows["c3t"], rows["solves"]
+        slow, before = rows["slow"], rows["before"]
         tx, ty, tz = rows["goal"]
         while True:
             p = self.fk_cols(*q)
@@ -462,9 +595,17 @@ class VecSolver:
             stop = err2 <= t.STOP_UM2
             if pitch_ok is not None:
                 stop &= pitch_ok
+            stop |= steps >= slow
             if steps >= max_steps:
-                stop |= (steps >= t.MAX_STEPS_SLOW) | (err2 <= reach2)
+                stop |= err2 <= reach2
+            if before is not None:  # the last step left the joints unchanged
+                stop |= (q[0] == before[0]) & (q[1] == before[1]) & (q[2] == before[2]) & (q[3] == before[3])
             if stop.any():
+                # row numbers once, then integer gathers: a boolean mask is rescanned by
+                # every one of the ~25 arrays it selects from
+                sel = np.flatnonzero(stop)
+                go = np.flatnonzero(~stop)
+                stop = sel
                 done = idx[stop]
                 for j in range(4):
                     out["q"][j][done] = q[j][stop]
@@ -474,20 +615,23 @@ class VecSolver:
                     out["pitch_ok"][done] = pitch_ok[stop]
                 out["steps"][done] = steps
                 out["solves"][done] = solves[stop]
-                go = ~stop
-                if not go.any():
+                if not len(go):
                     return None
                 idx = idx[go]
                 q = [c[go] for c in q]
-                tx, ty, tz, solves = tx[go], ty[go], tz[go], solves[go]
+                tx, ty, tz, solves, slow = tx[go], ty[go], tz[go], solves[go], slow[go]
+                if before is not None:
+                    before = [c[go] for c in before]
                 if c3t is not None:
                     c3t = c3t[go]
-                p = VecFk(
-                    p.x[go], p.y[go], p.z[go], p.r[go], p.cy[go], p.sy[go], p.c3[go],
+                p = VecFk(  # c3 is read by the stop test only
+                    p.x[go], p.y[go], p.z[go], p.r[go], p.cy[go], p.sy[go], None,
                     tuple(c[go] for c in p.ac), tuple(c[go] for c in p.as_),
                 )
             if pause is not None and steps >= pause:
-                return {"idx": idx, "q": q, "goal": [tx, ty, tz], "c3t": c3t, "solves": solves}
+                return {"idx": idx, "q": q, "goal": [tx, ty, tz], "c3t": c3t, "solves": solves, "slow": slow,
+                        "before": before}
+            before = list(q)  # _step replaces the column arrays, so these stay the old joints
             solves = solves + self._step(q, p, tx, ty, tz, c3t)
             steps += 1
 
