@@ -5,7 +5,18 @@ Forward pass (float64 numpy, no torch needed)::
     u   = 2 (p - in_min) / (in_max - in_min) - 1          # MATLAB mapminmax to [-1, 1]
     h_k = act(W_k h_(k-1) + b_k)                          # hidden layers
     z   = W_out h + b_out                                 # linear output layer
-    q   = lower + (upper - lower) (tanh(z) + 1) / 2       # bounded head: always inside limits
+    q   = lower + (upper - lower) (tanh(z) + 1) / 2       # bounded head
+    q   = clip(q, limit_lower, limit_upper)               # the joint limits
+
+The head's range [lower, upper] is the joint range widened by a margin on each side (a
+share of the range, ``ik_net.nets.build_net``), then clipped to the joint limits: a plain
+tanh head reaches a limit only as z -> infinity, so targets that need a joint on its stop
+(the workspace boundary) were missed by up to millimetres; with the margin a finite z lands
+exactly on the limit, and the clip still keeps every answer inside the limits. Older models
+have no margin (limits = head range; the clip does nothing). The firmware saturates the
+network's joints to the arm's limits already (``firmware_sim.firmware.ik.solver``), so the
+quantised head (``ik_net.quantize``: OUT_LOWER / OUT_RANGE from ``lower`` / ``upper``) needs
+no other change.
 
 File format (safe to load, no pickle): ``NAME.json`` (metadata, architecture, normalisation,
 arm name and hash, training report) beside ``NAME.npz`` (weights ``W0, b0, W1, b1, ...``;
@@ -49,6 +60,21 @@ class IKModel:
     lower_rad: np.ndarray  # (dof,) head bounds = the arm's joint limits
     upper_rad: np.ndarray
     metadata: dict = field(default_factory=dict)  # training method, loss, seed, report ...
+    limit_lower_rad: np.ndarray | None = None  # (dof,) joint limits the head is clipped to;
+    limit_upper_rad: np.ndarray | None = None  # None: the head bounds (no margin)
+
+    def __post_init__(self) -> None:
+        if self.limit_lower_rad is None:
+            self.limit_lower_rad = np.array(self.lower_rad, dtype=float)
+        if self.limit_upper_rad is None:
+            self.limit_upper_rad = np.array(self.upper_rad, dtype=float)
+
+    @property
+    def has_head_margin(self) -> bool:
+        """True when the head's range is wider than the joint limits it is clipped to."""
+        return not (
+            np.array_equal(self.lower_rad, self.limit_lower_rad) and np.array_equal(self.upper_rad, self.limit_upper_rad)
+        )
 
     @property
     def hidden_sizes(self) -> list[int]:
@@ -64,6 +90,9 @@ class IKModel:
         h.update(f"{self.arm_hash}:{self.activation}".encode())
         for arr in (*self.weights, *self.biases, self.in_min_m, self.in_max_m):
             h.update(np.ascontiguousarray(arr, dtype="<f8").tobytes())
+        if self.has_head_margin:  # the head bounds then differ from the arm's limits (no margin: old hashes kept)
+            for arr in (self.lower_rad, self.upper_rad):
+                h.update(np.ascontiguousarray(arr, dtype="<f8").tobytes())
         return h.hexdigest()[:16]
 
     def normalise(self, p_m: np.ndarray) -> np.ndarray:
@@ -107,6 +136,8 @@ class IKModel:
         np.tanh(z, out=z)
         z *= 0.5 * (self.upper_rad - self.lower_rad)
         z += 0.5 * (self.upper_rad + self.lower_rad)
+        if self.has_head_margin:
+            np.clip(z, self.limit_lower_rad, self.limit_upper_rad, out=z)
         return z
 
     def save(self, path: str | Path) -> Path:
@@ -130,6 +161,9 @@ class IKModel:
             "upper_rad": self.upper_rad.tolist(),
             "metadata": self.metadata,
         }
+        if self.has_head_margin:
+            meta["limit_lower_rad"] = self.limit_lower_rad.tolist()
+            meta["limit_upper_rad"] = self.limit_upper_rad.tolist()
         json_path = base.with_suffix(".json")
         json_path.write_text(json.dumps(meta, indent=2) + "\n")
         return json_path
@@ -166,12 +200,18 @@ def load_model(path: str | Path | None = None) -> IKModel:
             lower_rad=np.array(meta["lower_rad"], dtype=float),
             upper_rad=np.array(meta["upper_rad"], dtype=float),
             metadata=meta.get("metadata", {}),
+            limit_lower_rad=_optional_array(meta, "limit_lower_rad"),
+            limit_upper_rad=_optional_array(meta, "limit_upper_rad"),
         )
     except KeyError as exc:
         raise ModelFileError(f"{json_path}: missing key {exc.args[0]!r}") from exc
     if model.activation not in ACTIVATIONS:
         raise ModelFileError(f"{json_path}: activation {model.activation!r} not one of {sorted(ACTIVATIONS)}")
     return model
+
+
+def _optional_array(meta: dict, key: str) -> np.ndarray | None:
+    return None if meta.get(key) is None else np.array(meta[key], dtype=float)
 
 
 def check_model_arm(model: IKModel, arm_name: str, arm_hash: str) -> None:

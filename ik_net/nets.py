@@ -2,7 +2,9 @@
 
 ``IKNet`` holds the same tensors as an ``IKModel`` (hidden ``nn.Linear`` layers with weights
 of shape (out, in), the mapminmax input range and the joint-limit head bounds), so the two
-convert both ways without loss and agree to float64 rounding. For Levenberg-Marquardt the
+convert both ways without loss and agree to float64 rounding. The head is the model's: tanh
+onto the head range (the joint range widened by a margin), clipped to the joint limits
+(``torch.clamp``: zero gradient where it clips, so a joint on its stop stays there). For Levenberg-Marquardt the
 weights are also handled as one flat vector (``flat_params`` / ``forward_flat``), in the
 order W0, b0, W1, b1, ... (row-major), the order LM's Jacobian columns use.
 """
@@ -28,6 +30,8 @@ class IKNet(nn.Module):
         in_max_m: np.ndarray,
         lower_rad: np.ndarray,
         upper_rad: np.ndarray,
+        limit_lower_rad: np.ndarray | None = None,
+        limit_upper_rad: np.ndarray | None = None,
     ) -> None:
         super().__init__()
         if activation not in TORCH_ACTIVATIONS:
@@ -44,6 +48,8 @@ class IKNet(nn.Module):
             ("in_max_m", in_max_m),
             ("lower_rad", lower_rad),
             ("upper_rad", upper_rad),
+            ("limit_lower_rad", lower_rad if limit_lower_rad is None else limit_lower_rad),
+            ("limit_upper_rad", upper_rad if limit_upper_rad is None else limit_upper_rad),
         ):
             self.register_buffer(name, torch.tensor(np.array(arr, dtype=float), dtype=DTYPE))
 
@@ -52,7 +58,8 @@ class IKNet(nn.Module):
         return 2.0 * (p_m - self.in_min_m) / (self.in_max_m - self.in_min_m) - 1.0
 
     def head(self, z: torch.Tensor) -> torch.Tensor:
-        return self.lower_rad + (self.upper_rad - self.lower_rad) * 0.5 * (torch.tanh(z) + 1.0)
+        q = self.lower_rad + (self.upper_rad - self.lower_rad) * 0.5 * (torch.tanh(z) + 1.0)
+        return torch.clamp(q, self.limit_lower_rad, self.limit_upper_rad)
 
     def head_pre(self, p_m: torch.Tensor) -> torch.Tensor:
         act = TORCH_ACTIVATIONS[self.activation]
@@ -103,7 +110,10 @@ class IKNet(nn.Module):
     @classmethod
     def from_ikmodel(cls, model: IKModel) -> IKNet:
         sizes = [model.weights[0].shape[1]] + [w.shape[0] for w in model.weights]
-        net = cls(sizes, model.activation, model.in_min_m, model.in_max_m, model.lower_rad, model.upper_rad)
+        net = cls(
+            sizes, model.activation, model.in_min_m, model.in_max_m, model.lower_rad, model.upper_rad,
+            model.limit_lower_rad, model.limit_upper_rad,
+        )
         with torch.no_grad():
             for layer, w, b in zip(net.layers, model.weights, model.biases, strict=True):
                 layer.weight.copy_(torch.as_tensor(w, dtype=DTYPE))
@@ -122,6 +132,8 @@ class IKNet(nn.Module):
             lower_rad=self.lower_rad.cpu().numpy().copy(),
             upper_rad=self.upper_rad.cpu().numpy().copy(),
             metadata=dict(metadata or {}),
+            limit_lower_rad=self.limit_lower_rad.cpu().numpy().copy(),
+            limit_upper_rad=self.limit_upper_rad.cpu().numpy().copy(),
         )
 
 
@@ -133,10 +145,15 @@ def build_net(
     lower_rad: np.ndarray,
     upper_rad: np.ndarray,
     generator: torch.Generator | None = None,
+    head_margin: float = 0.0,
 ) -> IKNet:
-    """A fresh net: Xavier-uniform hidden weights, a small output layer (starts near mid-range)."""
+    """A fresh net: Xavier-uniform hidden weights, a small output layer (starts near mid-range).
+
+    ``head_margin``: the head's range is the joint range widened by this share of it on each
+    side, and clipped to the limits (`head_bounds`)."""
     dof = len(lower_rad)
-    net = IKNet([3, *hidden, dof], activation, in_min_m, in_max_m, lower_rad, upper_rad)
+    head_lower, head_upper = head_bounds(lower_rad, upper_rad, head_margin)
+    net = IKNet([3, *hidden, dof], activation, in_min_m, in_max_m, head_lower, head_upper, lower_rad, upper_rad)
     with torch.no_grad():
         for k, layer in enumerate(net.layers):
             fan_out, fan_in = layer.weight.shape
@@ -146,3 +163,12 @@ def build_net(
             layer.weight.uniform_(-bound, bound, generator=generator)
             layer.bias.uniform_(-0.5 * bound, 0.5 * bound, generator=generator)
     return net
+
+
+def head_bounds(lower_rad: np.ndarray, upper_rad: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The head's range: [lower, upper] widened by ``margin`` of its width on each side."""
+    lower, upper = np.asarray(lower_rad, dtype=float), np.asarray(upper_rad, dtype=float)
+    if margin == 0.0:
+        return lower.copy(), upper.copy()
+    pad = margin * (upper - lower)
+    return lower - pad, upper + pad

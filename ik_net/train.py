@@ -40,12 +40,11 @@ from ik_net.nets import DTYPE, IKNet, build_net
 
 METHODS = ("lm", "adam")
 LOSSES = ("joint", "fk")
+DAMPINGS = ("identity", "scaled")
+GRAM_DTYPES = {"float64": torch.float64, "float32": torch.float32}
+REFINE_STEPS = 1  # iterative refinement of a float32-Gram LM step (float64 residual): 1e-3 -> 1e-6 relative
 POS_UNIT_M = 1e-3  # fk residuals in millimetres
 REPORT_EVERY = 10  # history entries in the report, every N epochs
-# J^T J in float64: a float32 Gram (1e-7 of its largest entry, ~8e7 at the start) swamps the
-# damping LM relies on (mu ~ 1e-3 and below); measured: the shipped recipe then stalls at
-# 0.355 mm (max_fail) instead of reaching 0.294 mm. (`normal_equations` keeps the option.)
-GRAM_DTYPE = torch.float64
 
 
 @dataclass
@@ -60,6 +59,7 @@ class TrainConfig:
     seed: int = 0
     sampling: str = "mixed"  # joint | workspace | mixed | limits (see ik_net.data)
     limit_share: float = 0.25  # share of train/val points with joints at or near a limit (ik_net.data)
+    head_margin: float = 0.0  # head range = joint range widened by this share each side, clipped (ik_net.nets)
     posture_weight: float = 1e-3
     time_limit_s: float | None = None
     threads: int = 1  # torch CPU threads; fixed, so a seed gives the same weights (1: 2 spin on a busy 2-core box)
@@ -71,6 +71,8 @@ class TrainConfig:
     mu_max: float = 1e10
     max_fail: int = 6
     min_grad: float = 1e-7
+    damping: str = "identity"  # identity: trainlm's mu I; scaled: mu diag(J^T J) (Marquardt, see lm_solve)
+    gram_dtype: str = "float64"  # float32: the Gram product in float32 (damping "scaled" only), refined
     warmup_epochs: int = 0  # Adam epochs before LM
     # Adam
     lr: float = 3e-3
@@ -101,6 +103,15 @@ def validate_config(cfg: TrainConfig) -> None:
         raise ValueError("epochs >= 0, n_train >= 2 and n_val >= 1 expected")
     if not 0.0 <= cfg.limit_share <= 1.0:
         raise ValueError(f"limit_share {cfg.limit_share}: expected a share in [0, 1]")
+    if not 0.0 <= cfg.head_margin <= 0.5:
+        raise ValueError(f"head_margin {cfg.head_margin}: expected a share of the joint range in [0, 0.5]")
+    if cfg.damping not in DAMPINGS:
+        raise ValueError(f"damping {cfg.damping!r}: expected one of {', '.join(DAMPINGS)}")
+    if cfg.gram_dtype not in GRAM_DTYPES:
+        raise ValueError(f"gram_dtype {cfg.gram_dtype!r}: expected one of {', '.join(GRAM_DTYPES)}")
+    if cfg.gram_dtype == "float32" and cfg.damping != "scaled":
+        # float32 rounding of J^T J (~1e-7 of entries up to ~1e8) swamps an unscaled mu I
+        raise ValueError("gram_dtype float32 needs damping 'scaled' (an unscaled mu I drowns in its rounding)")
 
 
 def set_determinism(seed: int, threads: int = 2) -> torch.Generator:
@@ -115,8 +126,9 @@ class Objective:
 
     def __init__(self, arm: Arm, net: IKNet, loss: str, posture_weight: float) -> None:
         self.arm, self.net, self.loss = arm, net, loss
-        self.mid = 0.5 * (net.lower_rad + net.upper_rad)
-        self.half = 0.5 * (net.upper_rad - net.lower_rad)
+        # the joint limits, not the head's (wider) range: the posture pull is toward mid-limits
+        self.mid = 0.5 * (net.limit_lower_rad + net.limit_upper_rad)
+        self.half = 0.5 * (net.limit_upper_rad - net.limit_lower_rad)
         self.sqrt_w = math.sqrt(posture_weight)
 
     def residual_q(self, q: torch.Tensor, p: torch.Tensor, q_data: torch.Tensor) -> torch.Tensor:
@@ -132,6 +144,18 @@ class Objective:
     def loss_flat(self, theta: torch.Tensor, p: torch.Tensor, q_data: torch.Tensor) -> float:
         with torch.no_grad():
             return float(self.residual_flat(theta, p, q_data).square().mean())
+
+    def loss_and_tip_mm(self, p: torch.Tensor, q_data: torch.Tensor) -> tuple[float, torch.Tensor]:
+        """The loss and the tip errors (mm) of the net's own weights from one forward pass."""
+        with torch.no_grad():
+            q = self.net(p)
+            tip = fk_torch(self.arm, q)
+            err_mm = torch.linalg.norm(tip - p, dim=-1) / 1e-3
+            if self.loss == "joint":
+                return float(self.residual_q(q, p, q_data).square().mean()), err_mm
+            posture = self.sqrt_w * (q - self.mid) / self.half
+            total = (tip - p).square().sum() / POS_UNIT_M**2 + posture.square().sum()
+            return float(total / (len(p) * (3 + q.shape[-1]))), err_mm
 
     def loss_module(self, p: torch.Tensor, q_data: torch.Tensor) -> torch.Tensor:
         return self.residual_q(self.net(p), p, q_data).square().mean()
@@ -170,6 +194,8 @@ class Objective:
         same matrix, built layer by layer from R_n D_l and the layer inputs (no dz). The
         Gram product (most of the flops) runs in ``gram_dtype``, into a buffer reused from
         epoch to epoch; J^T e is plain backprop in float64, as are the damping and the solve.
+        The rows themselves are built in float64 (``self.rows``, (n dof, P), what
+        `LMStepSolver` refines a float32 solve with) and rounded once for a float32 product.
         """
         dr_dz, sens, hs, e = self._chain(theta, p, q_data)
         with torch.no_grad():
@@ -179,17 +205,23 @@ class Objective:
                 [part for d, h in zip(sens, hs, strict=True) for part in _layer_grad((v.unsqueeze(1) @ d).squeeze(1), h)]
             )
             r = torch.linalg.qr(dr_dz, mode="r").R  # (n, dof, dof)
-            g = self._gram_buffer((n, dof, theta.numel()), gram_dtype)
-            self._fill_blocks(g, [(r @ d) for d in sens], [h.to(gram_dtype) for h in hs])
-            jtj = _gram(g.reshape(-1, theta.numel())).to(torch.float64)
+            g = self._gram_buffer("_buf", (n, dof, theta.numel()), torch.float64)
+            self._fill_blocks(g, [(r @ d) for d in sens], hs)
+            self.rows = g.reshape(-1, theta.numel())
+            if gram_dtype == torch.float64:
+                jtj = _gram(self.rows)
+            else:
+                low = self._gram_buffer("_buf_low", tuple(self.rows.shape), gram_dtype)
+                jtj = _gram(low.copy_(self.rows)).to(torch.float64)
         return jtj, grad, e.reshape(-1)
 
-    def _gram_buffer(self, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+    def _gram_buffer(self, name: str, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
         """The (n, dof, P) rows of the Gram product, allocated once: a fresh 50 MB tensor per
         epoch costs its page faults every epoch."""
-        buf = getattr(self, "_buf", None)
+        buf = getattr(self, name, None)
         if buf is None or buf.shape != shape or buf.dtype != dtype:
-            buf = self._buf = torch.empty(shape, dtype=dtype)
+            buf = torch.empty(shape, dtype=dtype)
+            setattr(self, name, buf)
         return buf
 
     @staticmethod
@@ -229,8 +261,10 @@ class Objective:
             for k in range(len(ws) - 1, 0, -1):
                 sens.insert(0, (sens[0] @ ws[k]) * grads[k - 1].unsqueeze(1))
             t = torch.tanh(z)
-            q = net.lower_rad + (net.upper_rad - net.lower_rad) * 0.5 * (t + 1.0)
+            q_head = net.lower_rad + (net.upper_rad - net.lower_rad) * 0.5 * (t + 1.0)
+            q = torch.clamp(q_head, net.limit_lower_rad, net.limit_upper_rad)
             dq_dz = (net.upper_rad - net.lower_rad) * 0.5 * (1.0 - t * t)  # (N, dof)
+            dq_dz = dq_dz * (q == q_head)  # clipped to a limit: no gradient, as torch.clamp
             e = self.residual_q(q, p, q_data)
             if self.loss == "joint":
                 dr_dq = torch.diag(1.0 / self.half).expand(n, dof, dof)
@@ -266,15 +300,55 @@ def lm_solve(jtj: torch.Tensor, grad: torch.Tensor, mu: float) -> torch.Tensor |
     return torch.cholesky_solve(grad.unsqueeze(-1), factor).squeeze(-1)
 
 
+class LMStepSolver:
+    """LM steps for one epoch's normal equations, with damping ``scaled`` (Marquardt's):
+    (J^T J + mu diag(J^T J)) dw = J^T e, solved in the Jacobi-scaled variables
+    S = D^-1/2 J^T J D^-1/2 (unit diagonal) as (S + mu I) y = D^-1/2 J^T e, dw = D^-1/2 y.
+
+    Why: the columns of J differ by 1e6 in norm (diag(J^T J) from ~5e2 to ~7e8 on the shipped
+    arm), so trainlm's mu I damps the small columns hard and the large ones not at all, and it
+    needs J^T J to 1e-11 of its largest entries (float64). Scaled, every column is damped alike
+    and the system needs only ~1e-7 of a unit diagonal: a float32 Gram (4x cheaper here)
+    solves it to ~1e-3 relative at mu = 1e-4, and one step of iterative refinement with the
+    float64 rows (two matrix-vector products) brings that to ~1e-5 (measured, trained model).
+    A rounding-indefinite system returns None (the caller raises mu), as `lm_solve`.
+    """
+
+    def __init__(self, jtj: torch.Tensor, grad: torch.Tensor, rows: torch.Tensor | None, refine: int) -> None:
+        self.grad, self.rows, self.refine = grad, rows, refine
+        # the exact diagonal from the float64 rows (the float32 Gram's is rounded)
+        diag = rows.square().sum(0) if rows is not None else jtj.diagonal().clone()
+        self.diag = torch.clamp(diag, min=1e-30)
+        self.inv_sqrt = torch.rsqrt(self.diag)
+        self.scaled = jtj * torch.outer(self.inv_sqrt, self.inv_sqrt)
+
+    def _solve_scaled(self, factor: torch.Tensor, rhs: torch.Tensor) -> torch.Tensor:
+        y = torch.cholesky_solve((self.inv_sqrt * rhs).unsqueeze(-1), factor).squeeze(-1)
+        return self.inv_sqrt * y
+
+    def __call__(self, mu: float) -> torch.Tensor | None:
+        eye = torch.eye(self.scaled.shape[0], dtype=self.scaled.dtype)
+        factor, info = torch.linalg.cholesky_ex(self.scaled + mu * eye)
+        if int(info):
+            return None
+        step = self._solve_scaled(factor, self.grad)
+        for _ in range(self.refine if self.rows is not None else 0):
+            applied = self.rows.T @ (self.rows @ step) + mu * self.diag * step
+            step = step + self._solve_scaled(factor, self.grad - applied)
+        return step
+
+
 def lm_update(
-    perf_fn, theta: torch.Tensor, jtj: torch.Tensor, grad: torch.Tensor, perf: float, mu: float, cfg: TrainConfig
+    perf_fn, theta: torch.Tensor, jtj: torch.Tensor, grad: torch.Tensor, perf: float, mu: float, cfg: TrainConfig,
+    solver=None,
 ) -> tuple[torch.Tensor, float, float]:
     """One trainlm iteration: raise mu x mu_inc until a step lowers perf, then lower mu x mu_dec.
 
-    Returns (theta, perf, mu); mu > cfg.mu_max means no step helped (theta unchanged).
+    ``solver(mu)`` gives the step (default: `lm_solve` of jtj, grad). Returns (theta, perf,
+    mu); mu > cfg.mu_max means no step helped (theta unchanged).
     """
     while mu <= cfg.mu_max:
-        step = lm_solve(jtj, grad, mu)
+        step = solver(mu) if solver is not None else lm_solve(jtj, grad, mu)
         if step is None:
             mu *= cfg.mu_inc
             continue
@@ -319,7 +393,9 @@ class Trainer:
             self.net = initial_net(arm, cfg)
         else:
             in_min, in_max = ds["train"].p_m.min(axis=0), ds["train"].p_m.max(axis=0)
-            self.net = build_net(cfg.hidden, cfg.activation, in_min, in_max, arm.lower_rad, arm.upper_rad, self.gen)
+            self.net = build_net(
+                cfg.hidden, cfg.activation, in_min, in_max, arm.lower_rad, arm.upper_rad, self.gen, cfg.head_margin
+            )
         self.obj = Objective(arm, self.net, cfg.loss, cfg.posture_weight)
         self.state = TrainState()
         self.t0 = time.monotonic()
@@ -332,8 +408,8 @@ class Trainer:
     def check_val(self, epoch: int, train_loss: float, extra: dict | None = None) -> tuple[float, float]:
         """Validation loss and mean tip error; keeps the best; counts failures (trainlm)."""
         theta = self.net.flat_params()
-        val = self.obj.loss_flat(theta, self.p_val, self.q_val)
-        val_mm = float(tip_error_mm(self.arm, self.net, self.p_val).mean())
+        val, err_mm = self.obj.loss_and_tip_mm(self.p_val, self.q_val)
+        val_mm = float(err_mm.mean())
         st = self.state
         if val < st.best_val:
             st.best_val, st.best_theta, st.best_epoch, st.fails = val, theta.clone(), epoch, 0
@@ -410,16 +486,23 @@ class Trainer:
         cfg, st, obj = self.cfg, self.state, self.obj
         theta = self.net.flat_params()
         mu = cfg.mu
+        gram_dtype = GRAM_DTYPES[cfg.gram_dtype]
         with self.bar(epochs, "lm") as bar:
             for ep in range(1, epochs + 1):
                 p, q = self.lm_batch()
-                jtj, grad, e = obj.normal_equations(theta, p, q, GRAM_DTYPE)
+                jtj, grad, e = obj.normal_equations(theta, p, q, gram_dtype)
+                solver = None
+                if cfg.damping == "scaled":
+                    refine = REFINE_STEPS if cfg.gram_dtype == "float32" else 0
+                    solver = LMStepSolver(jtj, grad, obj.rows, refine)
                 perf = float(e.square().mean())
                 # d(mean e^2)/dw = 2 J^T e / n: the gradient trainlm tests against min_grad
                 if float(torch.linalg.norm(grad)) * 2.0 / e.numel() < cfg.min_grad:
                     st.stop_reason = "min_grad"
                     break
-                theta, perf, mu = lm_update(lambda th, p=p, q=q: obj.loss_flat(th, p, q), theta, jtj, grad, perf, mu, cfg)
+                theta, perf, mu = lm_update(
+                    lambda th, p=p, q=q: obj.loss_flat(th, p, q), theta, jtj, grad, perf, mu, cfg, solver
+                )
                 if mu > cfg.mu_max:
                     st.stop_reason = "mu_max"
                     break

@@ -203,3 +203,69 @@ def test_warm_start_from_a_model(arm, tmp_path):
         train(arm, _tiny(hidden=[5, 5], init_model=str(path)), progress=False)
     with pytest.raises(ValueError, match="limit_share"):
         train(arm, _tiny(limit_share=2.0), progress=False)
+
+
+def test_head_margin_lands_exactly_on_the_limits_and_round_trips(arm, tmp_path):
+    """Issue 12: the widened head clipped to the limits gives a limit value for a finite z."""
+    net = build_net([5], "tanh", np.array([-0.1, -0.1, 0.0]), np.array([0.3, 0.3, 0.3]),
+                    arm.lower_rad, arm.upper_rad, torch.Generator().manual_seed(0), head_margin=0.05)
+    pad = 0.05 * (arm.upper_rad - arm.lower_rad)
+    np.testing.assert_allclose(net.lower_rad.numpy(), arm.lower_rad - pad, rtol=0, atol=1e-15)
+    with torch.no_grad():
+        net.layers[-1].bias.copy_(torch.tensor([-4.0, 4.0, -4.0, 0.0], dtype=torch.float64))  # tanh(4) = 0.9993
+        net.layers[-1].weight.zero_()
+    model = net.to_ikmodel(arm.name, arm.hash)
+    p = np.random.default_rng(0).uniform(-0.1, 0.3, size=(50, 3))
+    q = model.predict(p)
+    assert (q[:, 0] == arm.lower_rad[0]).all() and (q[:, 1] == arm.upper_rad[1]).all()
+    assert (q[:, 2] == arm.lower_rad[2]).all()
+    assert np.allclose(q[:, 3], 0.5 * (arm.lower_rad[3] + arm.upper_rad[3]))
+    with torch.no_grad():
+        np.testing.assert_array_equal(net(torch.as_tensor(p)).numpy(), q)
+    again = load_model(model.save(tmp_path / "m"))
+    np.testing.assert_array_equal(again.limit_lower_rad, arm.lower_rad)
+    np.testing.assert_array_equal(again.lower_rad, model.lower_rad)
+    assert again.hash == model.hash
+    # the head range is part of the hash once it differs from the limits
+    no_margin = IKNet.from_ikmodel(model).to_ikmodel(arm.name, arm.hash)
+    no_margin.lower_rad, no_margin.upper_rad = arm.lower_rad.copy(), arm.upper_rad.copy()
+    assert not no_margin.has_head_margin and no_margin.hash != model.hash
+
+
+@pytest.mark.parametrize("loss", ["fk", "joint"])
+def test_fast_jacobian_matches_jacrev_through_the_clipped_head(arm, loss):
+    tr = Trainer(arm, _tiny(loss=loss, n_train=64, n_val=8, head_margin=0.1), progress=False)
+    theta = tr.net.flat_params() + 0.3 * torch.randn(tr.net.flat_params().numel(), dtype=torch.float64)
+    theta[-4:] += torch.tensor([6.0, -6.0, 0.0, 0.0], dtype=torch.float64)  # push joints 0, 1 onto their stops
+    j_ref, _ = tr.obj.jacobian_jacrev(theta, tr.p_train, tr.q_train)
+    j_fast, _ = tr.obj.jacobian(theta, tr.p_train, tr.q_train)
+    torch.testing.assert_close(j_fast, j_ref, rtol=1e-10, atol=1e-10)
+    q = tr.net.forward_flat(theta, tr.p_train)
+    assert (q[:, 0] == arm.upper_rad[0]).float().mean() > 0.5  # the clip is exercised
+    assert (q[:, 1] == arm.lower_rad[1]).float().mean() > 0.5
+
+
+def test_scaled_lm_step_float32_gram_matches_the_float64_solve(arm):
+    """damping 'scaled': (J^T J + mu diag) dw = J^T e; a float32 Gram plus one refinement
+    step gives the float64 answer to 1e-6 relative at mu = 1e-2, 1e-3 at mu = 1e-4 (the
+    acceptance test is exact: a step off by that little is still judged right)."""
+    from ik_net.train import LMStepSolver
+
+    tr = Trainer(arm, _tiny(n_train=400, n_val=8, hidden=[10, 10, 10, 10]), progress=False)
+    theta = tr.net.flat_params()
+    jtj, grad, _ = tr.obj.normal_equations(theta, tr.p_train, tr.q_train, torch.float64)
+    rows = tr.obj.rows.clone()
+    jtj32, _, _ = tr.obj.normal_equations(theta, tr.p_train, tr.q_train, torch.float32)
+    for mu, tol in ((1e-2, 1e-6), (1e-4, 1e-3)):
+        exact = torch.linalg.solve(jtj + mu * torch.diag(jtj.diagonal()), grad)
+        f64 = LMStepSolver(jtj, grad, rows, refine=0)(mu)
+        f32 = LMStepSolver(jtj32, grad, rows, refine=1)(mu)
+        rel = lambda s: float(torch.linalg.norm(s - exact) / torch.linalg.norm(exact))  # noqa: E731
+        assert rel(f64) < 1e-8 and rel(f32) < tol, (mu, rel(f64), rel(f32))
+
+
+def test_float32_gram_needs_scaled_damping(arm):
+    with pytest.raises(ValueError, match="scaled"):
+        train(arm, _tiny(gram_dtype="float32", damping="identity"), progress=False)
+    with pytest.raises(ValueError, match="head_margin"):
+        train(arm, _tiny(head_margin=-0.1), progress=False)
