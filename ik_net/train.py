@@ -53,7 +53,7 @@ class TrainConfig:
     loss: str = "fk"
     hidden: list[int] = field(default_factory=lambda: [10, 10, 10, 10])
     activation: str = "tanh"
-    epochs: int = 1000
+    epochs: int = 1200  # LM epochs of the default recipe: ~90 s on this machine when quiet (docs/ANN.md)
     n_train: int = 20_000
     n_val: int = 4_000
     seed: int = 0
@@ -64,16 +64,18 @@ class TrainConfig:
     time_limit_s: float | None = None
     threads: int = 1  # torch CPU threads; fixed, so a seed gives the same weights (1: 2 spin on a busy 2-core box)
     # Levenberg-Marquardt (MATLAB trainlm defaults)
-    lm_batch: int = 4_000  # points per LM epoch (a fresh random subset when n_train is larger)
+    lm_batch: int = 2_000  # points per LM epoch (a fresh random subset when n_train is larger); 4000: same
+    # error per epoch (measured), twice the cost
     mu: float = 1e-3
     mu_dec: float = 0.1
     mu_inc: float = 10.0
     mu_max: float = 1e10
-    max_fail: int = 6
+    max_fail: int = 50  # trainlm: 6; a fresh batch per epoch makes the validation loss noisy
     min_grad: float = 1e-7
     damping: str = "identity"  # identity: trainlm's mu I; scaled: mu diag(J^T J) (Marquardt, see lm_solve)
     gram_dtype: str = "float64"  # float32: the Gram product in float32 (damping "scaled" only), refined
-    warmup_epochs: int = 0  # Adam epochs before LM
+    warmup_epochs: int = 10  # Adam epochs before LM: LM from a random init can saturate the head
+    # in its first steps and stall (a 270-degree base: 273 mm after 12 epochs; with 10 warm-up epochs: 8 mm after 30)
     # Adam
     lr: float = 3e-3
     adam_batch: int = 256

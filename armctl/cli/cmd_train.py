@@ -50,16 +50,19 @@ HELP_DEFAULTS = {
     "loss": "fk",
     "hidden": "10,10,10,10",
     "activation": "tanh",
-    "epochs": 1000,
+    "epochs": 1200,
     "n_train": 20000,
     "n_val": 4000,
     "sampling": "mixed",
     "limit_share": 0.25,
+    "head_margin": 0.0,
     "seed": 0,
     "posture_weight": 0.001,
-    "lm_batch": 4000,
-    "max_fail": 6,
-    "warmup_epochs": 0,
+    "lm_batch": 2000,
+    "max_fail": 50,
+    "damping": "identity",
+    "gram_dtype": "float64",
+    "warmup_epochs": 10,
     "lr": 0.003,
     "adam_batch": 256,
     "threads": 1,
@@ -94,12 +97,20 @@ def _register_train(sub: argparse._SubParsersAction) -> None:
     opt("--limit-share", type=float, metavar="SHARE",
         help="share of the training points with one or more joints at or within 1e-3 rad of a limit, "
              f"on top of --sampling (default: {d['limit_share']:g})")
+    opt("--head-margin", type=float, metavar="SHARE",
+        help="widen the bounded head's range by this share of each joint's range on both sides, then clip "
+             f"to the limits, so the net can land exactly on a limit (default: {d['head_margin']:g})")
     opt("--seed", type=int, help=f"seed for data, init and batches (default: {d['seed']})")
     opt("--posture-weight", type=float,
         help=f"weight of the pull toward mid-range joints, fk loss only (default: {d['posture_weight']:g})")
     opt("--lm-batch", type=int, help=f"points per LM epoch, a fresh random subset each epoch (default: {d['lm_batch']})")
     opt("--max-fail", type=int,
         help=f"LM: stop after this many epochs without a better validation loss (default: {d['max_fail']})")
+    opt("--damping", choices=("identity", "scaled"),
+        help="LM damping: identity (trainlm's mu I) or scaled (Marquardt's mu diag(J^T J), Jacobi-scaled "
+             f"solve) (default: {d['damping']})")
+    opt("--gram-dtype", choices=("float64", "float32"),
+        help=f"LM: precision of the J^T J product; float32 needs --damping scaled (default: {d['gram_dtype']})")
     opt("--warmup-epochs", type=int, help=f"LM: Adam epochs before LM starts (default: {d['warmup_epochs']})")
     opt("--lr", type=float, help=f"Adam learning rate (default: {d['lr']:g})")
     opt("--adam-batch", type=int, help=f"Adam: points per step (default: {d['adam_batch']})")

@@ -45,14 +45,14 @@ def test_eval_plain_prints_the_table(capsys):
 def test_train_tiny_via_cli_then_eval_it(tmp_path, capsys):
     out = tmp_path / "tiny"
     rc = main(["train", "--hidden", "4,4", "--epochs", "3", "--n-train", "400", "--n-val", "100",
-               "--lm-batch", "400", "--sampling", "joint", "--seed", "3", "--threads", "1", "--out", str(out), "--quiet"])
+               "--lm-batch", "400", "--warmup-epochs", "2", "--sampling", "joint", "--seed", "3", "--threads", "1", "--out", str(out), "--quiet"])
     assert rc == 0
     assert "wrote" in capsys.readouterr().out
     model = load_model(out)
     assert model.hidden_sizes == [4, 4]
     assert model.metadata["method"] == "lm" and model.metadata["loss"] == "fk"
     report = json.loads(out.with_suffix(".report.json").read_text())
-    assert report["epochs_run"] == 3 and report["config"]["seed"] == 3
+    assert report["epochs_run"] == 2 + 3 and report["config"]["seed"] == 3  # Adam warm-up, then LM
     assert main(["eval", "--model", str(out.with_suffix(".json")), "--n", "100", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["float"]["within_limits"] == 1.0
 
@@ -74,6 +74,8 @@ def test_help_defaults_match_train_config():
         (["eval", "--arm", "paper4dof-strict"], "trained for arm"),
         (["train", "--limit-share", "2", "--out", "m", "--quiet"], "limit_share 2.0: expected a share in [0, 1]"),
         (["train", "--init", "/nonexistent/m", "--out", "m", "--quiet"], "not found"),
+        (["train", "--gram-dtype", "float32", "--damping", "identity", "--out", "m", "--quiet"], "needs damping 'scaled'"),
+        (["train", "--head-margin", "0.7", "--out", "m", "--quiet"], "head_margin 0.7"),
         (["train", "--arm", "paper4dof-strict", "--init", str(resolve_model_path(None)), "--out", "m", "--quiet"], "trained for arm"),
     ],
 )

@@ -18,7 +18,8 @@ def arm():
 
 
 def _tiny(**kw) -> TrainConfig:
-    base = dict(hidden=[6, 6], n_train=1500, n_val=300, epochs=25, lm_batch=1500, max_fail=25, seed=1, sampling="joint", threads=1)
+    base = dict(hidden=[6, 6], n_train=1500, n_val=300, epochs=25, lm_batch=1500, max_fail=25, seed=1, sampling="joint", threads=1,
+                warmup_epochs=0)
     return TrainConfig(**(base | kw))
 
 
@@ -260,8 +261,8 @@ def test_scaled_lm_step_float32_gram_matches_the_float64_solve(arm):
         exact = torch.linalg.solve(jtj + mu * torch.diag(jtj.diagonal()), grad)
         f64 = LMStepSolver(jtj, grad, rows, refine=0)(mu)
         f32 = LMStepSolver(jtj32, grad, rows, refine=1)(mu)
-        rel = lambda s: float(torch.linalg.norm(s - exact) / torch.linalg.norm(exact))  # noqa: E731
-        assert rel(f64) < 1e-8 and rel(f32) < tol, (mu, rel(f64), rel(f32))
+        rel64, rel32 = (float(torch.linalg.norm(s - exact) / torch.linalg.norm(exact)) for s in (f64, f32))
+        assert rel64 < 1e-8 and rel32 < tol, (mu, rel64, rel32)
 
 
 def test_float32_gram_needs_scaled_damping(arm):
