@@ -12,11 +12,13 @@ The head's range [lower, upper] is the joint range widened by a margin on each s
 share of the range, ``ik_net.nets.build_net``), then clipped to the joint limits: a plain
 tanh head reaches a limit only as z -> infinity, so targets that need a joint on its stop
 (the workspace boundary) were missed by up to millimetres; with the margin a finite z lands
-exactly on the limit, and the clip still keeps every answer inside the limits. Older models
-have no margin (limits = head range; the clip does nothing). The firmware saturates the
-network's joints to the arm's limits already (``firmware_sim.firmware.ik.solver``), so the
-quantised head (``ik_net.quantize``: OUT_LOWER / OUT_RANGE from ``lower`` / ``upper``) needs
-no other change.
+exactly on the limit, and the clip still keeps every answer inside the limits. The shipped
+models have no margin (limits = head range; the clip does nothing): measured, it did not help
+(docs/ANN.md). For a model with one: the firmware solver saturates the network's joints to
+the arm's limits already (``firmware_sim.firmware.ik.solver``, the vectorised engine and the
+C twin alike) and the quantised head takes OUT_LOWER / OUT_RANGE from ``lower`` / ``upper``
+(``ik_net.quantize``), but the network-only paths (the ``fixed`` engine, ``network_mdeg``,
+``armik_network_mdeg``) would need the same saturation (docs/ANN.md lists the lines).
 
 File format (safe to load, no pickle): ``NAME.json`` (metadata, architecture, normalisation,
 arm name and hash, training report) beside ``NAME.npz`` (weights ``W0, b0, W1, b1, ...``;
