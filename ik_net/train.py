@@ -45,6 +45,7 @@ GRAM_DTYPES = {"float64": torch.float64, "float32": torch.float32}
 REFINE_STEPS = 1  # iterative refinement of a float32-Gram LM step (float64 residual): 1e-3 -> 1e-6 relative
 POS_UNIT_M = 1e-3  # fk residuals in millimetres
 REPORT_EVERY = 10  # history entries in the report, every N epochs
+WARMUP_TIME_SHARE = 0.2  # with a time limit, the Adam warm-up before LM gets at most this share of it
 
 
 @dataclass
@@ -74,8 +75,9 @@ class TrainConfig:
     min_grad: float = 1e-7
     damping: str = "identity"  # identity: trainlm's mu I; scaled: mu diag(J^T J) (Marquardt, see lm_solve)
     gram_dtype: str = "float64"  # float32: the Gram product in float32 (damping "scaled" only), refined
-    warmup_epochs: int = 10  # Adam epochs before LM: LM from a random init can saturate the head
-    # in its first steps and stall (a 270-degree base: 273 mm after 12 epochs; with 10 warm-up epochs: 8 mm after 30)
+    warmup_epochs: int = 3  # Adam epochs before LM: LM from a random init can saturate the head
+    # in its first steps and stall (a 270-degree base: 273 mm after 12 LM epochs; 3 warm-up epochs
+    # + 30 LM: 7.9 mm, 10 + 30: 8.4 mm); 10 cost a 3 s `armctl build` its accuracy
     # Adam
     lr: float = 3e-3
     adam_batch: int = 256
@@ -404,8 +406,9 @@ class Trainer:
         self.cpu0 = time.process_time()
 
     # -- shared bookkeeping ------------------------------------------------------------------
-    def out_of_time(self) -> bool:
-        return self.cfg.time_limit_s is not None and time.monotonic() - self.t0 > self.cfg.time_limit_s
+    def out_of_time(self, share: float = 1.0) -> bool:
+        """Past ``share`` of the time limit (never, without one)."""
+        return self.cfg.time_limit_s is not None and time.monotonic() - self.t0 > share * self.cfg.time_limit_s
 
     def check_val(self, epoch: int, train_loss: float, extra: dict | None = None) -> tuple[float, float]:
         """Validation loss and mean tip error; keeps the best; counts failures (trainlm)."""
@@ -428,7 +431,8 @@ class Trainer:
         return tqdm(total=total, desc=desc, disable=not self.progress, unit="ep", dynamic_ncols=True)
 
     # -- Adam --------------------------------------------------------------------------------
-    def run_adam(self, epochs: int, epoch0: int = 0) -> None:
+    def run_adam(self, epochs: int, epoch0: int = 0, time_share: float = 1.0) -> None:
+        """Adam for ``epochs`` epochs, or until ``time_share`` of the time limit has passed."""
         cfg, st = self.cfg, self.state
         opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(epochs, 1), eta_min=cfg.lr * 0.02)
@@ -449,7 +453,7 @@ class Trainer:
                 _, val_mm = self.check_val(epoch0 + ep, total / n, {"phase": "adam"})
                 bar.set_postfix(loss=f"{total / n:.3g}", val_mm=f"{val_mm:.3f}")
                 bar.update()
-                if self.out_of_time():
+                if self.out_of_time(time_share):
                     st.stop_reason = "time_limit"
                     return
         if cfg.lbfgs_steps:
@@ -529,7 +533,9 @@ class Trainer:
                 self.run_adam(cfg.epochs)
             else:
                 if cfg.warmup_epochs:
-                    self.run_adam(cfg.warmup_epochs)
+                    # a short --time-limit (a tiny `armctl build`) must leave LM most of it
+                    self.run_adam(cfg.warmup_epochs, time_share=WARMUP_TIME_SHARE)
+                    self.state.stop_reason = "epochs"
                     # LM starts from the warm start's best, not its last step.
                     if self.state.best_theta is not None:
                         self.net.set_flat_params(self.state.best_theta)

@@ -62,7 +62,7 @@ HELP_DEFAULTS = {
     "max_fail": 50,
     "damping": "identity",
     "gram_dtype": "float64",
-    "warmup_epochs": 10,
+    "warmup_epochs": 3,
     "lr": 0.003,
     "adam_batch": 256,
     "threads": 1,
