@@ -4,17 +4,17 @@
  * firmware_sim/firmware/ik (same tables, same algorithm, same bits).
  * C99, integers only: no float, no malloc, no libm.
  *
- * Model ik_net/models/paper4dof-strict.json hash 4931624630d1e5ca; arm 'paper4dof-strict' hash 15b17f76cc8f58fc.
+ * Model ik_net/models/paper4dof-strict.json hash 8f1aa273d2101440; arm 'paper4dof-strict' hash 15b17f76cc8f58fc.
  * Network 3-10-10-10-10-4 tanh, 414 int16 weights and biases.
  *
  * Formats (Qm.n: n fractional bits; int64 accumulators; round-to-nearest shifts; saturation):
  *   input   um -> Q1.14 int16: (p_um - IN_MID_UM) * IN_MULT >> IN_SHIFT
- *           IN_MID_UM=(96172, 95206, 153340) IN_MULT=(1322158754, 1318450835, 1947142433) IN_SHIFT=(34, 34, 34)
- *   layer 0 3->10, x Q1.14: w Q-1.16/Q0.15/Q1.14/Q2.13 per row (max err 2.87e-05), b Q-3.18/Q-2.17/Q-1.16/Q0.15/Q1.14 (max err 1.80e-05), acc Q27..Q30 -> Q12
- *   layer 1 10->10, x Q0.15: w Q0.15/Q1.14 per row (max err 3.05e-05), b Q-5.20/Q-4.19/Q-2.17/Q-1.16/Q0.15 (max err 1.37e-05), acc Q29..Q30 -> Q12
- *   layer 2 10->10, x Q0.15: w Q0.15/Q1.14 per row (max err 3.05e-05), b Q-5.20/Q-2.17/Q-1.16/Q0.15/Q1.14 (max err 2.05e-05), acc Q29..Q30 -> Q12
- *   layer 3 10->10, x Q0.15: w Q0.15/Q1.14 per row (max err 3.05e-05), b Q-3.18/Q-2.17/Q-1.16/Q0.15 (max err 1.24e-05), acc Q29..Q30 -> Q12
- *   layer 4 10->4, x Q0.15: w Q1.14/Q2.13 per row (max err 5.01e-05), b Q-6.21/Q-4.19/Q-2.17/Q0.15 (max err 9.72e-06), acc Q28..Q29 -> Q12
+ *           IN_MID_UM=(95000, 95000, 148965) IN_MULT=(1309185997, 1309186123, 1889535451) IN_SHIFT=(34, 34, 34)
+ *   layer 0 3->10, x Q1.14: w Q0.15/Q1.14/Q3.12 per row (max err 1.08e-04), b Q-4.19/Q-2.17/Q0.15/Q1.14/Q2.13 (max err 4.04e-05), acc Q26..Q29 -> Q12
+ *   layer 1 10->10, x Q0.15: w Q0.15/Q1.14/Q2.13/Q3.12/Q4.11 per row (max err 2.38e-04), b Q0.15/Q1.14/Q2.13/Q4.11 (max err 1.53e-04), acc Q26..Q30 -> Q12
+ *   layer 2 10->10, x Q0.15: w Q1.14/Q2.13/Q3.12 per row (max err 1.19e-04), b Q-3.18/Q-1.16/Q0.15/Q1.14/Q2.13 (max err 3.11e-05), acc Q27..Q29 -> Q12
+ *   layer 3 10->10, x Q0.15: w Q2.13/Q3.12/Q4.11 per row (max err 1.87e-04), b Q-4.19/Q-2.17/Q-1.16/Q1.14/Q2.13/Q3.12 (max err 5.88e-05), acc Q26..Q28 -> Q12
+ *   layer 4 10->4, x Q0.15: w Q2.13/Q3.12/Q4.11 per row (max err 2.23e-04), b Q0.15/Q2.13 (max err 1.34e-05), acc Q26..Q28 -> Q12
  *   tanh    Q19.12 int32 -> Q0.15 int16: 256 segments on [0, 8) (257 entries), odd symmetry, linear interpolation;
  *           worst-case error 6.67e-05 (exhaustive over every Q12 input)
  *   head    q_mdeg = OUT_LOWER_MDEG + ((t_q15 + 32768) * OUT_RANGE_MDEG >> 16)
@@ -26,8 +26,8 @@
 
 #include <stdint.h>
 
-#define ARMIK_MODEL_HASH "4931624630d1e5ca"
-#define ARMIK_TABLE_HASH "af8fd7a1a8c751b7" /* hash of every constant of these tables */
+#define ARMIK_MODEL_HASH "8f1aa273d2101440"
+#define ARMIK_TABLE_HASH "66f8cc9782cfd80f" /* hash of every constant of these tables */
 #define ARMIK_ARM_HASH "15b17f76cc8f58fc"
 #define ARMIK_ARM_NAME "paper4dof-strict"
 
