@@ -24,7 +24,6 @@ from armctl.simserve import DRYRUN_SERVERS
 #: "serial" is the in-process ``sim:`` link; the others are the simulator servers' kinds
 TRANSPORTS = ("serial", *DRYRUN_SERVERS)
 LOCKSTEP_ANSWER_TIMEOUT_S = 10.0  # wall seconds for one answer in lock-step (see open_link)
-HOST_HEARTBEAT_S = 0.2  # ArmClient's default heartbeat period (HostHeartbeat sends it instead)
 
 
 @dataclass
@@ -64,87 +63,23 @@ class Link:
                 close()
 
 
-class HostHeartbeat:
-    """The host heartbeat of an ``ArmClient`` made with ``heartbeat_s=None``, sent as the
-    client would (``transport.add_periodic``: on the first simulated step, then on the first
-    step ``period_s`` after the last; the same packet, seq and uptime), so that whoever steps
-    the clock knows when the next one is due. A tick hook of the transport, so the
-    transport's own steps (waiting for an answer) send it too."""
-
-    def __init__(self, transport: Any, period_s: float = HOST_HEARTBEAT_S) -> None:
-        self.transport = transport
-        self.period_s = period_s
-        self.t0_s = transport.now()
-        self.due_s = self.t0_s
-        self.seq = 0
-        self._first_due: tuple[float, int] = (self.due_s, self._first_step_us(self.due_s))
-        transport.add_tick_hook(self)
-
-    def __call__(self, now_s: float) -> None:
-        if now_s >= self.due_s:
-            self.due_s = now_s + self.period_s
-            self._send()
-
-    def due_us(self, now_us: int) -> int:
-        """The first step after ``now_us`` (steps are whole ms) at which it is sent."""
-        if self._first_due[0] != self.due_s:
-            self._first_due = (self.due_s, self._first_step_us(self.due_s))
-        return max(now_us + 1000, self._first_due[1])
-
-    @staticmethod
-    def _first_step_us(due_s: float) -> int:
-        t_us = int(due_s * 1e3) * 1000 - 1000
-        while t_us / 1e6 < due_s:  # the transport compares now_us / 1e6, as here
-            t_us += 1000
-        return t_us
-
-    def _send(self) -> None:
-        from hostlink.protocol.packet import Packet
-
-        self.seq = (self.seq + 1) & 0xFF
-        uptime_ms = int((self.transport.now() - self.t0_s) * 1000) & 0xFFFF_FFFF
-        self.transport.send(Packet("HEARTBEAT", self.seq, 0, {"state": 0, "fault_flags": 0,
-                                                              "uptime_ms": uptime_ms}))
-
-
 class SimClock:
-    """``sim:``: the client's own simulated clock; ``realtime`` paces it to the wall clock.
+    """``sim:``: the client's own simulated clock (``client.sleep``: the transport steps over
+    the firmware's quiet milliseconds up to the client's next heartbeat); ``realtime`` paces
+    it to the wall clock."""
 
-    With the in-process Sitl and the ``HostHeartbeat`` (the client sending none), time
-    passes as ``client.sleep`` would pass it, 1 ms steps with the output collected and the
-    heartbeat checked after each, except that the quiet milliseconds up to the next
-    heartbeat (World.quiet_ms: nothing but idle ticks, nothing sent) go in one step."""
-
-    def __init__(self, client: Any, realtime: bool = False, sitl: Any = None,
-                 heartbeat: HostHeartbeat | None = None) -> None:
+    def __init__(self, client: Any, realtime: bool = False) -> None:
         self.client = client
         self.realtime = realtime
-        self.sitl = sitl
-        self.heartbeat = heartbeat
 
     def now(self) -> float:
         return self.client.now()
 
     def advance(self, seconds: float) -> None:
         wall_end = time.monotonic() + seconds
-        if self.heartbeat is None:
-            self.client.sleep(seconds)
-        else:
-            self._run_for(seconds)
-            self.client.sleep(0.0)  # hand what arrived to the listeners, as sleep does
+        self.client.sleep(seconds)
         if self.realtime:
             time.sleep(max(0.0, wall_end - time.monotonic()))
-
-    def _run_for(self, seconds: float) -> None:
-        sitl, heartbeat, uart = self.sitl, self.heartbeat, self.sitl.uart
-        end_us = sitl.now_us + int(round(seconds * 1e6))  # as the transport's run_for
-        while sitl.now_us < end_us:
-            now_us = sitl.now_us
-            quiet = sitl.quiet_ms((min(end_us, heartbeat.due_us(now_us)) - now_us) // 1000)
-            sitl.run_ms(quiet or 1, plant_every_ms=True)
-            if uart.host_pending:
-                self.client.sleep(0.0)  # the transport collects after every step
-            heartbeat(sitl.now_us / 1e6)
 
 
 class SitlProbe:
@@ -224,9 +159,9 @@ def open_sim_link(transport: str, settings: SimSettings, log: str | None = None,
     if transport == "serial":
         query = urlencode({k: (int(v) if isinstance(v, bool) else v) for k, v in settings.sitl_kwargs().items()})
         url = f"sim:?{query}&node={settings.node}"
-        client = ArmClient(url, node=settings.node, log=log, heartbeat_s=None)
+        client = ArmClient(url, node=settings.node, log=log)
         sitl = client.transport.sitl
-        clock = SimClock(client, realtime, sitl=sitl, heartbeat=HostHeartbeat(client.transport))
+        clock = SimClock(client, realtime)
         return Link(client, clock, SitlProbe(sitl, settings.node), "serial", url, False, sitl)
     from armctl.dryrun.lockstep import Lockstep
     from armctl.simserve import make_sim, server_class

@@ -28,28 +28,79 @@ from hostlink.transports.canlog import CanTrafficLog
 STEP_MS = 1
 
 
+class _Periodic:
+    """A task run on the first simulated step at or after ``due_s``, which then moves to that
+    step's time plus ``period_s``: a tick hook whose next firing step is known, so the clock
+    may step over the quiet milliseconds before it."""
+
+    def __init__(self, period_s: float, task: Callable[[], None], due_s: float) -> None:
+        self.period_s = period_s
+        self.task = task
+        self.due_s = due_s
+
+    def __call__(self, now_s: float) -> None:
+        if now_s >= self.due_s:
+            self.due_s = now_s + self.period_s
+            self.task()
+
+    def first_step_us(self, now_us: int) -> int:
+        """The first step after ``now_us`` (steps are whole ms) at which it runs; compared
+        as ``__call__`` compares, ``now_us / 1e6 >= due_s``."""
+        step_us = STEP_MS * 1000
+        ahead = max(1, math.ceil((self.due_s * 1e6 - now_us) / step_us))
+        t_us = now_us + ahead * step_us
+        while t_us - step_us > now_us and (t_us - step_us) / 1e6 >= self.due_s:
+            t_us -= step_us
+        while t_us / 1e6 < self.due_s:
+            t_us += step_us
+        return t_us
+
+
 class _SimClock:
-    """The stepping shared by both sim links: advance, collect output, call hooks."""
+    """The stepping shared by both sim links: advance, collect output, call hooks.
+
+    Tickless: when every hook is a ``_Periodic`` (the client's heartbeat), the milliseconds
+    in which the simulator is quiet (``sim.quiet_ms``: nothing but idle ticks, nothing sent)
+    up to the next hook's step go in one ``run_ms`` call, with the plant advanced at every
+    millisecond; the MCU, the plant and the host then see exactly what 1 ms steps give."""
 
     def __init__(self, sim: Any, collect: Callable[[], None]) -> None:
         self.sim = sim
         self._collect = collect
         self.hooks: list[Callable[[float], None]] = []
+        self._quiet_ms: Callable[[int], int] | None = getattr(sim, "quiet_ms", None)
 
     def now(self) -> float:
         return self.sim.now_us / 1e6
 
-    def step(self) -> None:
-        self.sim.run_ms(STEP_MS)
+    def step(self, end_us: int | None = None) -> None:
+        """One step: 1 ms, or the quiet milliseconds up to ``end_us`` and the next hook."""
+        sim = self.sim
+        ms = self._quiet_span_ms(end_us) if end_us is not None else 0
+        if ms > STEP_MS:
+            sim.run_ms(ms, plant_every_ms=True)
+        else:
+            sim.run_ms(STEP_MS)
         self._collect()  # drain the MCU's output at once, so a long wait never overflows it
         now = self.now()
         for hook in list(self.hooks):
             hook(now)
 
+    def _quiet_span_ms(self, end_us: int) -> int:
+        if self._quiet_ms is None:
+            return 0
+        now_us = self.sim.now_us
+        limit_us = end_us
+        for hook in self.hooks:
+            if not isinstance(hook, _Periodic):
+                return 0  # an opaque hook (fault injection) sees every step
+            limit_us = min(limit_us, hook.first_step_us(now_us))
+        return self._quiet_ms((limit_us - now_us) // 1000)
+
     def run_for(self, seconds: float) -> None:
         end_us = self.sim.now_us + int(round(seconds * 1e6))
         while self.sim.now_us < end_us:
-            self.step()
+            self.step(end_us)
 
 
 class SimTransport(Transport):
@@ -112,13 +163,7 @@ class SimTransport(Transport):
         passed; an error propagates to whoever advanced the clock."""
         if period_s <= 0:
             raise ValueError(f"period_s must be > 0, not {period_s}")
-        due_s = [self.now()]
-
-        def hook(now_s: float) -> None:
-            if now_s >= due_s[0]:
-                due_s[0] = now_s + period_s
-                task()
-
+        hook = _Periodic(period_s, task, due_s=self.now())
         self.add_tick_hook(hook)
 
         def cancel() -> None:
@@ -156,7 +201,7 @@ class SimSerialTransport(SimTransport, StreamTransport):
         self._collect()
         end_us = _deadline_us(self.sitl.now_us, timeout_s)
         while not self._backlog and self.sitl.now_us < end_us:
-            self._clock.step()
+            self._clock.step(end_us)
         data = bytes(self._backlog)
         self._backlog.clear()
         return data
@@ -190,7 +235,7 @@ class SimCanTransport(SimTransport, FrameTransport):
         self._collect()
         end_us = _deadline_us(self.sitl.now_us, timeout_s)
         while not self._backlog and self.sitl.now_us < end_us:
-            self._clock.step()
+            self._clock.step(end_us)
         return self._backlog.popleft() if self._backlog else None
 
     def _close(self) -> None:

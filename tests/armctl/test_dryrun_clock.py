@@ -1,14 +1,15 @@
-"""The dry run's in-process clock (armctl.dryrun.links.SimClock with a HostHeartbeat) steps
-over the firmware's quiet milliseconds, yet the MCU sees what ``client.sleep`` on a client
-sending its own heartbeat gives it: the same host bytes at the same ticks, the same
-telemetry back, the same plant."""
+"""The dry run's in-process clock (armctl.dryrun.links.SimClock: ``client.sleep``, whose
+transport steps over the firmware's quiet milliseconds up to the client's next heartbeat)
+gives the MCU what stepping every millisecond gives it (tickless off): the same host bytes
+at the same ticks, the same telemetry back, the same plant."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from armctl.dryrun.links import HostHeartbeat, SimClock, SimSettings, open_sim_link
+from armctl.dryrun.links import SimClock, SimSettings, open_sim_link
 from hostlink.client import ArmClient
+from hostlink.transports.sim import _Periodic
 
 
 def _session(dry_run_clock: bool) -> tuple[list[tuple[int, bytes]], list[Any], dict, tuple, int]:
@@ -17,6 +18,7 @@ def _session(dry_run_clock: bool) -> tuple[list[tuple[int, bytes]], list[Any], d
         client, clock = link.client, link.clock
     else:
         client = ArmClient("sim:", heartbeat_s=0.2)
+        client.transport.sitl.world.tickless = False  # the reference: every millisecond stepped
         clock = SimClock(client)
     sitl = client.transport.sitl
     writes: list[tuple[int, bytes]] = []
@@ -54,18 +56,29 @@ def test_the_dry_run_clock_gives_the_mcu_what_client_sleep_gives_it():
     assert counters == counters_ref and state == state_ref
 
 
-def test_host_heartbeat_due_us_names_the_step_it_is_sent_on():
-    client = ArmClient("sim:", heartbeat_s=None)
-    beat = HostHeartbeat(client.transport, period_s=0.2)
+def test_a_periodic_task_names_the_step_it_runs_on():
+    client = ArmClient("sim:", heartbeat_s=0.2)
+    beat = next(h for h in client.transport._clock.hooks if isinstance(h, _Periodic))
     sitl = client.transport.sitl
+    sitl.world.tickless = False  # 1 ms steps: every step is seen
     predicted, sent = [], []
     while sitl.now_us < 1_000_000:
-        predicted.append((sitl.now_us, beat.due_us(sitl.now_us)))
-        seq = beat.seq
+        predicted.append((sitl.now_us, beat.first_step_us(sitl.now_us)))
+        seq = client._hb_seq
         client.sleep(0.001)  # one transport step: its tick hooks run
-        if beat.seq != seq:
+        if client._hb_seq != seq:
             sent.append(sitl.now_us)
-    assert len(sent) == 5 and sent[0] == 1000 and all(199_000 <= b - a <= 201_000 for a, b in zip(sent, sent[1:], strict=False))
+    assert len(sent) == 5 and sent[0] == 1000
+    assert all(199_000 <= b - a <= 201_000 for a, b in zip(sent, sent[1:], strict=False))
     for now_us, due_us in predicted:
         assert due_us == next(t for t in sent + [10**12] if t > now_us) or due_us > sent[-1]
+    client.close()
+
+
+def test_an_opaque_tick_hook_sees_every_step():
+    client = ArmClient("sim:", heartbeat_s=0.2)
+    steps: list[int] = []
+    client.transport.add_tick_hook(lambda now_s: steps.append(round(now_s * 1e6)))
+    client.sleep(0.5)
+    assert steps == list(range(1000, 500_001, 1000))
     client.close()
