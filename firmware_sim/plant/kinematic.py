@@ -94,6 +94,9 @@ class KinematicPlant:
         self.feedback = PotFeedback(board, preset.adc_noise_counts, seed)
         self.now_us = 0
         self._moving = False  # any servo not at rest (see KinematicServo.advance)
+        # the last (horn positions, joint angles, tip): a plant at rest is measured again and
+        # again (settling, dwells); keyed on the positions, so a horn moved from outside counts
+        self._measured: tuple[tuple[float, ...], tuple[float, ...], tuple[float, float, float] | None] = ((), (), None)
 
     # --- board side ----------------------------------------------------------------------
     def set_pulses(self, now_us: int, pulses_us: tuple[int, ...]) -> None:
@@ -129,8 +132,17 @@ class KinematicPlant:
     # --- measurement ---------------------------------------------------------------------
     @property
     def joint_rad(self) -> tuple[float, ...]:
-        g = self.geometry
-        return tuple(g.joint_rad_from_us(j, s.pos_us) for j, s in enumerate(self.servos))
+        positions = tuple([s.pos_us for s in self.servos])
+        if positions != self._measured[0]:
+            g = self.geometry
+            joints = tuple([g.joint_rad_from_us(j, pos) for j, pos in enumerate(positions)])
+            self._measured = (positions, joints, None)
+        return self._measured[1]
 
     def tip_m(self) -> tuple[float, float, float]:
-        return self.geometry.fk_m(self.joint_rad)
+        joints = self.joint_rad
+        tip = self._measured[2]
+        if tip is None:
+            tip = self.geometry.fk_m(joints)
+            self._measured = (self._measured[0], joints, tip)
+        return tip

@@ -8,6 +8,7 @@ followed by one 0x00 delimiter; a receiver resynchronises at the next 0x00 after
 
 from __future__ import annotations
 
+import binascii
 import struct
 
 from hostlink.protocol.packet import Packet
@@ -37,60 +38,43 @@ ERROR_REASONS = (
 )
 
 
-def _crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) if crc & 0x8000 else (crc << 1)
-        table.append(crc & 0xFFFF)
-    return tuple(table)
-
-
-_CRC_TABLE = _crc_table()
-
-
 def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, xorout 0; '123456789' -> 0x29B1."""
-    for b in data:
-        crc = ((crc << 8) & 0xFFFF) ^ _CRC_TABLE[((crc >> 8) ^ b) & 0xFF]
-    return crc
+    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, xorout 0; '123456789' -> 0x29B1.
+    ``binascii.crc_hqx`` is exactly this CRC (the XMODEM one, here with init 0xFFFF), in C."""
+    return binascii.crc_hqx(data, crc)
 
 
 def cobs_encode(data: bytes) -> bytes:
-    out = bytearray([0])
-    code_at, code = 0, 1
-    n = len(data)
-    for i, b in enumerate(data):
-        if b == 0:
-            out[code_at] = code
-            code_at, code = len(out), 1
-            out.append(0)
-            continue
-        out.append(b)
-        code += 1
-        if code == 0xFF:
-            out[code_at] = code
-            code_at, code = len(out), 1
-            if i + 1 < n:  # a full block at the very end needs no empty block after it
-                out.append(0)
-    if code_at < len(out):
-        out[code_at] = code
+    """COBS without the delimiter: each run between zeros becomes blocks of at most 254
+    bytes led by their length + 1; a full 254-byte block implies no zero after it, so a
+    run of a multiple of 254 bytes is followed by an empty block (code 1) unless it ends
+    the data."""
+    out = bytearray()
+    runs = bytes(data).split(b"\x00")
+    last = len(runs) - 1
+    for index, run in enumerate(runs):
+        start, n = 0, len(run)
+        while n - start >= 254:
+            out.append(0xFF)
+            out += run[start : start + 254]
+            start += 254
+        if start < n or not n or index < last:
+            out.append(n - start + 1)
+            out += run[start:]
     return bytes(out)
 
 
 def cobs_decode(data: bytes) -> bytes:
     """Inverse of ``cobs_encode`` (no delimiter); ProtocolError on a malformed block."""
+    if 0 in data:
+        raise ProtocolError("zero byte inside a COBS block")
     out = bytearray()
     i, n = 0, len(data)
     while i < n:
         code = data[i]
-        if code == 0 or i + code > n:
+        if i + code > n:
             raise ProtocolError("bad COBS block")
-        block = data[i + 1 : i + code]
-        if 0 in block:
-            raise ProtocolError("zero byte inside a COBS block")
-        out += block
+        out += data[i + 1 : i + code]
         i += code
         if code < 0xFF and i < n:
             out.append(0)

@@ -1,36 +1,32 @@
-"""COBS (Consistent Overhead Byte Stuffing), byte by byte as firmware does it.
+"""COBS (Consistent Overhead Byte Stuffing), as firmware does it.
 
 ``encode`` never emits 0x00, so the link can use 0x00 as the frame delimiter; ``decode``
 returns None for a malformed run instead of raising (the link counts it as bad_cobs).
 """
 
 
-def encode(data: bytes) -> bytes:
-    out = bytearray(1)
-    code_at = 0
-    code = 1
+def encode(data: bytes | bytearray) -> bytes:
+    """Run by run, as a C encoder with memchr and memcpy does it: each run between zeros
+    goes out in blocks of at most 254 bytes led by their length + 1; a full 254-byte block
+    implies no zero after it, so a run of a multiple of 254 bytes is followed by an empty
+    block (code 1) unless it ends the data."""
+    out = bytearray()
     n = len(data)
-    i = 0
-    while i < n:
-        b = data[i]
-        i += 1
-        if b == 0:
-            out[code_at] = code
-            code_at = len(out)
-            out.append(0)
-            code = 1
-            continue
-        out.append(b)
-        code += 1
-        if code == 0xFF:
-            out[code_at] = code
-            code_at = len(out)
-            code = 1
-            if i < n:  # a full block at the very end needs no empty block after it
-                out.append(0)
-    if code_at < len(out):
-        out[code_at] = code
-    return bytes(out)
+    start = 0
+    while True:
+        zero = data.find(0, start)  # memchr
+        end = n if zero < 0 else zero
+        run_start = start
+        while end - start >= 254:
+            out.append(0xFF)
+            out += data[start : start + 254]  # memcpy
+            start += 254
+        if zero >= 0 or start < end or run_start == end:
+            out.append(end - start + 1)
+            out += data[start:end]
+        if zero < 0:
+            return bytes(out)
+        start = zero + 1
 
 
 def decode_into(src: bytes | bytearray | memoryview, n: int, dst: bytearray) -> int:
