@@ -76,7 +76,7 @@ class MessageSpec:
     _struct: struct.Struct = field(repr=False, compare=False)
     doc: str = field(default="", repr=False, compare=False)
 
-    @property
+    @functools.cached_property
     def field_names(self) -> tuple[str, ...]:
         return tuple(n for n, _ in self.fields)
 
@@ -144,14 +144,26 @@ class Schema:
     params: dict[str, ParamSpec]
     layout_hash: int
 
-    def message(self, name_or_id: str | int) -> MessageSpec:
+    @functools.cached_property
+    def _message_index(self) -> dict[str | int, MessageSpec]:
+        """Every message by id and by name (the first of a clash, as a scan would find)."""
+        index: dict[str | int, MessageSpec] = {}
         for m in self.messages:
-            if m.id == name_or_id or m.name == name_or_id:
-                return m
-        raise ProtocolError(f"unknown message {name_or_id!r}")
+            index.setdefault(m.id, m)
+            index.setdefault(m.name, m)
+        return index
+
+    def message(self, name_or_id: str | int) -> MessageSpec:
+        try:
+            return self._message_index[name_or_id]
+        except (KeyError, TypeError):
+            raise ProtocolError(f"unknown message {name_or_id!r}") from None
 
     def has_message(self, name_or_id: str | int) -> bool:
-        return any(m.id == name_or_id or m.name == name_or_id for m in self.messages)
+        try:
+            return name_or_id in self._message_index
+        except TypeError:
+            return False
 
     def param_id(self, name: str, joint: int | None = None) -> int:
         """Wire id of a parameter. Per-joint ones need ``joint`` 0..3 (or ``name[j]``)."""
