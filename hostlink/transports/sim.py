@@ -37,6 +37,7 @@ class _Periodic:
         self.period_s = period_s
         self.task = task
         self.due_s = due_s
+        self._due_step: tuple[float, int, int] = (math.nan, 0, 0)  # (due_s, grid, step_us)
 
     def __call__(self, now_s: float) -> None:
         if now_s >= self.due_s:
@@ -47,13 +48,14 @@ class _Periodic:
         """The first step after ``now_us`` (steps are whole ms) at which it runs; compared
         as ``__call__`` compares, ``now_us / 1e6 >= due_s``."""
         step_us = STEP_MS * 1000
-        ahead = max(1, math.ceil((self.due_s * 1e6 - now_us) / step_us))
-        t_us = now_us + ahead * step_us
-        while t_us - step_us > now_us and (t_us - step_us) / 1e6 >= self.due_s:
-            t_us -= step_us
-        while t_us / 1e6 < self.due_s:
-            t_us += step_us
-        return t_us
+        grid = now_us % step_us
+        due_s, cached_grid, due_us = self._due_step
+        if due_s != self.due_s or cached_grid != grid:  # once per period
+            due_us = math.floor((self.due_s * 1e6 - grid) / step_us) * step_us + grid - step_us
+            while due_us / 1e6 < self.due_s:
+                due_us += step_us
+            self._due_step = (self.due_s, grid, due_us)
+        return max(now_us + step_us, due_us)
 
 
 class _SimClock:
