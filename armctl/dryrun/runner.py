@@ -118,12 +118,13 @@ class _Recorder:
 
     def _append(self, t: float, q: np.ndarray, pulses: np.ndarray, tip: np.ndarray) -> None:
         s = self.series
+        # Python floats (tolist), not numpy scalars: the same values, rounded as before, faster
         s["t_s"].append(round(t, 6))
-        s["plant_deg"].append([round(math.degrees(v), 5) for v in q])
-        cmd = self.last_tm.cmd_rad if self.last_tm is not None else q
+        s["plant_deg"].append([round(math.degrees(v), 5) for v in q.tolist()])
+        cmd = self.last_tm.cmd_rad if self.last_tm is not None else q.tolist()
         s["commanded_deg"].append([round(math.degrees(v), 5) for v in cmd])
-        s["pulses_us"].append([int(p) for p in pulses])
-        s["tip_mm"].append([round(float(v) * 1000, 5) for v in tip])
+        s["pulses_us"].append([int(p) for p in pulses.tolist()])
+        s["tip_mm"].append([round(v * 1000, 5) for v in tip.tolist()])
         err = None if self.target_m is None else float(np.linalg.norm(tip - self.target_m) * 1000)
         s["tip_error_mm"].append(err)
 
