@@ -220,3 +220,52 @@ def test_signed_can():
     d = CanDecoder()
     out = [d.feed(a, data, now=0.0) for a, data in frames]
     assert out[-1] == Packet("ARM", 3, 1, {}, True, 2, 55)
+
+
+def _bitwise_cobs(raw: bytes) -> bytes:
+    """COBS byte by byte, the reference for the run-by-run encoders."""
+    out, code_at, code = bytearray([0]), 0, 1
+    for i, b in enumerate(raw):
+        if b == 0:
+            out[code_at], code_at, code = code, len(out), 1
+            out.append(0)
+            continue
+        out.append(b)
+        code += 1
+        if code == 0xFF:
+            out[code_at], code_at, code = code, len(out), 1
+            if i + 1 < len(raw):
+                out.append(0)
+    if code_at < len(out):
+        out[code_at] = code
+    return bytes(out)
+
+
+def test_cobs_and_crc_agree_with_the_firmware_and_the_byte_by_byte_codec():
+    import random
+
+    from firmware_sim.firmware.link import cobs as fw_cobs
+    from firmware_sim.firmware.link.crc16 import crc16_ccitt_false as fw_crc
+
+    rng = random.Random(7)
+    run = bytes(range(1, 255))  # 254 bytes: a full block
+    cases = [run, run + b"\x00", run * 2, run * 2 + b"\x00", b"\x00" + run, run + b"\x00" + run, b"\x00" * 3]
+    for _ in range(300):
+        n = rng.choice([rng.randrange(0, 16), rng.randrange(240, 780)])
+        zeros = rng.choice([0.0, 0.003, 0.3])
+        cases.append(bytes(0 if rng.random() < zeros else rng.randrange(1, 256) for _ in range(n)))
+    for raw in cases:
+        enc = _bitwise_cobs(raw)
+        assert cobs_encode(raw) == enc == fw_cobs.encode(bytearray(raw))
+        assert cobs_decode(enc) == raw == fw_cobs.decode(enc)
+        assert crc16_ccitt_false(raw) == fw_crc(raw)
+    assert cobs_encode(run * 2) == b"\xff" + run + b"\xff" + run  # no empty block at the end
+    assert cobs_encode(run + b"\x00") == b"\xff" + run + b"\x01\x01"
+
+
+def test_schema_lookup_of_unknown_messages():
+    s = load_schema()
+    assert not s.has_message(250) and not s.has_message("NOPE") and not s.has_message(None)
+    for bad in (250, "NOPE", None, [1]):
+        with pytest.raises(ProtocolError, match="unknown message"):
+            s.message(bad)
