@@ -84,6 +84,23 @@ class TrainConfig:
     lbfgs_steps: int = 0  # full-batch L-BFGS iterations after Adam
     init_model: str | None = None  # start from this model's weights (same arm and layers), not a random init
 
+    @classmethod
+    def from_recorded(cls, config: dict) -> TrainConfig:
+        """The configuration a model file records (``metadata.training.config``), as it ran: a
+        field the file predates takes the value that reproduces the code of its day
+        (RECORDED_BEFORE_FIELD), not today's default; keys this code does not know are ignored."""
+        known = set(cls.__dataclass_fields__)
+        values = {**RECORDED_BEFORE_FIELD, **{k: v for k, v in config.items() if k in known}}
+        return cls(**values)
+
+
+# What a model file trained before a field existed ran with: the behaviour of the code before
+# the field was added (no near-limit share, no head margin, no warm-up, trainlm damping).
+RECORDED_BEFORE_FIELD: dict[str, object] = {
+    "limit_share": 0.0, "head_margin": 0.0, "warmup_epochs": 0, "damping": "identity",
+    "gram_dtype": "float64", "threads": 1,
+}
+
 
 @dataclass
 class TrainState:

@@ -359,8 +359,7 @@ def _timed_trainer(arm, cfg, goal_mm: float | None):
 def _time_to_accuracy(arm, config: dict, goal_mm: float, res) -> None:
     from ik_net.train import TrainConfig
 
-    fields = set(TrainConfig.__dataclass_fields__)
-    cfg = TrainConfig(**{k: v for k, v in config.items() if k in fields})
+    cfg = TrainConfig.from_recorded(config)  # the shipped model's recipe as it ran, not today's defaults
     recorded = res.get("train.default_model.recorded_train_s") or 600.0
     # Give up (MISS) at twice the recorded time, or the 10 minutes issue 3 allows, if longer.
     cfg.time_limit_s = max(2.0 * float(recorded), TRAIN_BUDGET_S)

@@ -270,3 +270,19 @@ def test_float32_gram_needs_scaled_damping(arm):
         train(arm, _tiny(gram_dtype="float32", damping="identity"), progress=False)
     with pytest.raises(ValueError, match="head_margin"):
         train(arm, _tiny(head_margin=-0.1), progress=False)
+
+
+def test_a_recorded_config_runs_as_it_ran_not_with_todays_defaults() -> None:
+    """The shipped default model predates limit_share, warm-up and the damping options: its
+    recorded recipe must rebuild with their old behaviour (armctl bench --only train times it)."""
+    from ik_net.model import load_model
+    from ik_net.train import RECORDED_BEFORE_FIELD, TrainConfig
+
+    recorded = dict(load_model(None).metadata["training"]["config"])
+    assert "limit_share" not in recorded and "warmup_epochs" in recorded
+    cfg = TrainConfig.from_recorded({**recorded, "a_key_from_the_future": 1})
+    assert (cfg.limit_share, cfg.head_margin, cfg.damping) == (0.0, 0.0, "identity")
+    assert (cfg.epochs, cfg.lm_batch, cfg.warmup_epochs) == (recorded["epochs"], recorded["lm_batch"], 0)
+    assert TrainConfig().limit_share == 0.25 != RECORDED_BEFORE_FIELD["limit_share"]
+    recorded["limit_share"] = 0.5  # a field the file does record wins
+    assert TrainConfig.from_recorded(recorded).limit_share == 0.5
