@@ -135,7 +135,9 @@ def measure_arm(arm_file: Path, out_dir: Path, budget_s: float | None, n: int, e
     image_dir.mkdir(parents=True, exist_ok=True)
     row: dict = {"arm": arm.name, "arm_file": str(arm_file), "arm_hash": arm.hash, "image": str(image_dir)}
     try:
+        _progress(f"{arm.name}: armctl build (up to the build budget; its own progress bar is off)")
         build = build_image(arm, arm_file, image_dir, budget_s, extra, reuse)
+        _progress(f"{arm.name}: built in {build['wall_s']:.0f} s; armctl eval --n {n}")
         row["build"] = {k: build[k] for k in ("command", "wall_s", "reused", "training", "timings_s")}
         doc, shown = armctl("eval", "--arm", str(arm_file), "--image", str(image_dir), "--n", str(n))
         row["eval_command"] = shown
@@ -143,6 +145,7 @@ def measure_arm(arm_file: Path, out_dir: Path, budget_s: float | None, n: int, e
         row["figures"]["mix"]["near_limit_share"] = doc["mix"]["near_limit_share"]
         dryruns = {}
         for mission in ["workspace", *reachable_missions(arm)]:
+            _progress(f"{arm.name}: armctl dryrun {mission}")
             report, shown = armctl("dryrun", mission, "--arm", str(arm_file), "--image", str(image_dir))
             dryruns[mission] = dryrun_summary(report, shown)
         row["dryruns"] = dryruns
@@ -151,6 +154,11 @@ def measure_arm(arm_file: Path, out_dir: Path, budget_s: float | None, n: int, e
     except ToolError as exc:
         row["error"], row["pass"] = str(exc), False
     return row
+
+
+def _progress(line: str) -> None:
+    """One line per step on stderr (a whole run takes about half an hour per three arms)."""
+    print(f"designed_arms: {line}", file=sys.stderr, flush=True)
 
 
 def _cell(block: dict, key: str, fmt: str = ".4f") -> str:
