@@ -50,12 +50,16 @@ class ToolError(RuntimeError):
     """A command that failed: its command line and the last line it wrote."""
 
 
-def armctl(*args: str) -> tuple[dict, str]:
-    """Run ``armctl ARGS --json`` in its own process; its JSON and the command line."""
+DRYRUN_STOPPED_EXIT = 3  # armctl dryrun: the report is complete, the mission stopped (a result)
+
+
+def armctl(*args: str, results_exit: tuple[int, ...] = (0,)) -> tuple[dict, str]:
+    """Run ``armctl ARGS --json`` in its own process; its JSON and the command line. An exit
+    code in ``results_exit`` still carries a JSON result (a dry run that stopped)."""
     cmd = [sys.executable, "-m", "armctl.cli.main", *args, "--json"]
     shown = "armctl " + " ".join(args) + " --json"
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=dict(os.environ))
-    if proc.returncode != 0:
+    if proc.returncode not in results_exit or not proc.stdout.strip().startswith("{"):
         last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
         raise ToolError(f"{shown}: exit {proc.returncode}: {last}")
     return json.loads(proc.stdout), shown
@@ -146,7 +150,8 @@ def measure_arm(arm_file: Path, out_dir: Path, budget_s: float | None, n: int, e
         dryruns = {}
         for mission in ["workspace", *reachable_missions(arm)]:
             _progress(f"{arm.name}: armctl dryrun {mission}")
-            report, shown = armctl("dryrun", mission, "--arm", str(arm_file), "--image", str(image_dir))
+            report, shown = armctl("dryrun", mission, "--arm", str(arm_file), "--image", str(image_dir),
+                                   results_exit=(0, DRYRUN_STOPPED_EXIT))
             dryruns[mission] = dryrun_summary(report, shown)
         row["dryruns"] = dryruns
         row["goals"] = verdict(build, row["figures"], dryruns)
@@ -177,8 +182,12 @@ def table(rows: list[dict]) -> str:
         f, fw = r["figures"], r["figures"]["mix"]["firmware"]
         floats = [f"{_cell(f[k]['float'], 'mean_mm', '.3f')}/{_cell(f[k]['float'], 'p99_mm', '.2f')}"
                   for k in ("uniform", "near_limit", "mix")]
-        runs = ", ".join(f"{m} {d['reached']}/{d['waypoints']} {d['mean_mm']:.3f}" for m, d in r["dryruns"].items())
-        missed = [k for k, ok in r["goals"].items() if not ok]
+        runs = ", ".join(f"{m} {d['reached']}/{d['waypoints']} "
+                         + ("-" if d["mean_mm"] is None else f"{d['mean_mm']:.3f}")
+                         for m, d in r.get("dryruns", {}).items())
+        if "error" in r:  # measured up to a step that failed: show what there is, then why
+            runs = f"{runs} FAILED: {r['error']}".strip()
+        missed = [k for k, ok in (r.get("goals") or {}).items() if not ok]
         lines.append(f"{r['arm']:17s} {r['build']['wall_s']:7.1f} | {floats[0]:>26s} {floats[1]:>15s} {floats[2]:>15s} | "
                      f"{_cell(fw, 'mean_mm'):>17s} {_cell(fw, 'max_mm', '.3f'):>7s} "
                      f"{100 * fw['reported_reachable']:6.2f} {100 * fw['reachable']:6.2f} {100 * fw['within_limits']:8.1f} | {runs}  "
