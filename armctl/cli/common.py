@@ -81,10 +81,12 @@ def resolve_image(arm, image: str | None) -> Any:
 def image_model_path(arm, model: str | None, image: str | None) -> Any:
     """The float model to run for ``arm``: ``--model``, else the model an `armctl build` image
     carries (``DIR/model.json``, the given image's or the cached one for the arm's hash), else
-    None (the arm's shipped model)."""
+    the arm's shipped model (``ik_net/models/<arm name>.json``), else None (the package default,
+    which the caller checks against the arm)."""
     from pathlib import Path
 
     from firmware_sim.images import find_image
+    from ik_net.model import resolve_model_path
 
     if model is not None:
         return Path(model)
@@ -94,7 +96,8 @@ def image_model_path(arm, model: str | None, image: str | None) -> Any:
                        "pass --model")
     if path is not None and (path / "model.json").is_file():
         return path / "model.json"
-    return None
+    shipped = resolve_model_path(None).parent / f"{arm.name}.json"
+    return shipped if shipped.is_file() else None
 # -- argparse value types: a bad number is a one-line usage error (exit 2), never a traceback --
 def _number(text: str, kind: type, check: Any, what: str) -> Any:
     try:

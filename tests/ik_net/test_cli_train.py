@@ -91,3 +91,17 @@ def test_plot_writes_pngs(tmp_path, capsys):
     assert names == ["error_hist.png", "error_map.png", "points.png", "workspace.png"]
     for p in tmp_path.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+
+
+def test_eval_of_a_shipped_arm_runs_that_arms_own_model(capsys):
+    """`armctl eval --arm paper4dof-strict` without --model: the strict arm's shipped model (it
+    used to load the paper4dof default and stop on the arm-hash check)."""
+    from ik_net.arm import load_arm
+    from ik_net.evaluate import evaluate
+
+    assert main(["eval", "--arm", "paper4dof-strict", "--n", "60", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    strict = resolve_model_path(None).parent / "paper4dof-strict.json"
+    want = evaluate(load_arm("paper4dof-strict"), strict, n=60)
+    assert got["float"]["mean_mm"] == pytest.approx(want["float"]["mean_mm"], rel=1e-12)
+    assert got["firmware"]["mean_mm"] < 0.02
