@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 # Compiled once and cached on disk (__pycache__); a division by zero gives inf / nan (which the
 # code guards against) instead of Python's check-and-raise on every division.
@@ -66,7 +67,10 @@ N_CONSTANTS = REACH_TOL + 1
 REACH_PIECE = 6
 OFF_PIECE = 7
 OUTSIDE = 8
-WORK_SIZE = 28  # solve_one's scratch
+# solve_one's scratch: the answer's DH angles in work[0:4], then per branch j = 0..3 its yaw,
+# in-plane reach u, off-plane term, score bound, score and pitch at work[W_... + j].
+W_YAW, W_U, W_OFF, W_BOUND, W_SCORE, W_PITCH = 4, 8, 12, 16, 20, 24
+WORK_SIZE = 28
 PARALLEL_CHUNKS = 64  # rows are shared among threads in this many chunks
 
 
@@ -78,7 +82,10 @@ def _wrap(a):
 
 @njit(**JIT)
 def _wrap_fast(a):
-    """_wrap to rounding (a floor, not Python's float modulo: the search's inner loop)."""
+    """_wrap to rounding (a floor, not Python's float modulo: the search's inner loop); an
+    angle already in [-pi, pi) is returned as is, as the floor would (and without its divide)."""
+    if -PI <= a < PI:
+        return a
     return a - TWO_PI * math.floor((a + PI) / TWO_PI)
 
 
@@ -374,8 +381,8 @@ def solve_one(k, x, y, z, pitch, has_pitch, work):
     bound does not exceed the best score found. work: scratch of WORK_SIZE floats."""
     phi = math.atan2(y, x)
     centre = 0.5 * (k[YAW_LO] + k[YAW_HI])
-    yaws, us, offs, bounds = work[4:8], work[8:12], work[12:16], work[16:20]
-    scores, gammas = work[20:24], work[24:28]
+    # work[W_... + j]: branch j's facts (indexed, not sliced: a view costs two atomic
+    # reference counts)
     v = (z - k[D1]) * k[UP]
     for j in range(4):
         if j % 2 == 0:  # a yaw branch: towards the target, then away (the tip behind the base)
@@ -384,23 +391,33 @@ def solve_one(k, x, y, z, pitch, has_pitch, work):
             u = c * x + s * y - k[A1]
             off = abs(-s * x + c * y)
             off_bound = off * k[SCALE] if off > OFF_PLANE_TOL_M else -np.inf
-        yaws[j], us[j], offs[j] = yaw, u, off_bound
-        bounds[j] = max(off_bound, k[BOUND_ELBOW_UP] if j % 2 == 0 else k[BOUND_ELBOW_DOWN])
-        scores[j], gammas[j] = np.inf, 0.0
+        work[W_YAW + j], work[W_U + j], work[W_OFF + j] = yaw, u, off_bound
+        work[W_BOUND + j] = max(off_bound, k[BOUND_ELBOW_UP] if j % 2 == 0 else k[BOUND_ELBOW_DOWN])
+        work[W_SCORE + j], work[W_PITCH + j] = np.inf, 0.0
     if has_pitch:
         for j in range(4):
-            gammas[j] = pitch * k[UP]
-            scores[j] = _branch_score(k, us[j], v, _elbow(j), offs[j], gammas[j])
+            work[W_PITCH + j] = pitch * k[UP]
+            work[W_SCORE + j] = _branch_score(k, work[W_U + j], v, _elbow(j), work[W_OFF + j], work[W_PITCH + j])
     else:
-        first = np.argmin(bounds)
-        gammas[first], scores[first] = search_pitch(k, us[first], v, _elbow(first), offs[first])
+        first = _argmin4(work, W_BOUND)
+        work[W_PITCH + first], work[W_SCORE + first] = search_pitch(k, work[W_U + first], v, _elbow(first), work[W_OFF + first])
         for j in range(4):
-            if j != first and bounds[j] <= scores[first]:
-                gammas[j], scores[j] = search_pitch(k, us[j], v, _elbow(j), offs[j])
-    best = np.argmin(scores)
-    t2, t3, t4 = _planar(k, us[best], v, _elbow(best), gammas[best])
-    work[0], work[1], work[2], work[3] = yaws[best], t2, t3, t4
-    return scores[best]
+            if j != first and work[W_BOUND + j] <= work[W_SCORE + first]:
+                work[W_PITCH + j], work[W_SCORE + j] = search_pitch(k, work[W_U + j], v, _elbow(j), work[W_OFF + j])
+    best = _argmin4(work, W_SCORE)
+    t2, t3, t4 = _planar(k, work[W_U + best], v, _elbow(best), work[W_PITCH + best])
+    work[0], work[1], work[2], work[3] = work[W_YAW + best], t2, t3, t4
+    return work[W_SCORE + best]
+
+
+@njit(**JIT)
+def _argmin4(work, start):
+    """np.argmin of work[start : start + 4] (the first of equal values)."""
+    best = 0
+    for j in range(1, 4):
+        if work[start + j] < work[start + best]:
+            best = j
+    return best
 
 
 @njit(**JIT)
@@ -410,13 +427,14 @@ def _elbow(branch):
 
 
 @njit(**JIT)
-def fk_tip(k, q, tip):
-    """Standard DH chain Rz(theta) Tz(d) Tx(a) Rx(alpha), as Arm.fk, into tip[0:3]."""
+def fk_tip(k, q, tip, row):
+    """Standard DH chain Rz(theta) Tz(d) Tx(a) Rx(alpha), as Arm.fk, of joints q[row] into
+    tip[row] (a row index, not a view: a view costs two atomic reference counts)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px, py, pz = 0.0, 0.0, 0.0
     for j in range(4):
         base = DH + 5 * j
-        th = q[j] + k[base]
+        th = q[row, j] + k[base]
         d, a, ca, sa = k[base + 1], k[base + 2], k[base + 3], k[base + 4]
         ct, st = math.cos(th), math.sin(th)
         # local columns: x = (ct, st, 0), y = (-st ca, ct ca, sa), z = (st sa, -ct sa, ca)
@@ -431,7 +449,7 @@ def fk_tip(k, q, tip):
         n12 = r10 * st * sa - r11 * ct * sa + r12 * ca
         n22 = r20 * st * sa - r21 * ct * sa + r22 * ca
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = n00, n01, n02, n10, n11, n12, n20, n21, n22
-    tip[0], tip[1], tip[2] = px, py, pz
+    tip[row, 0], tip[row, 1], tip[row, 2] = px, py, pz
 
 
 @njit(**JIT)
@@ -440,7 +458,7 @@ def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work
     solve_one(k, targets[row, 0], targets[row, 1], targets[row, 2], p, has_pitch, work)
     for j in range(4):
         q[row, j] = min(max(work[j] - k[OFFSET + j], k[LOWER + j]), k[UPPER + j])
-    fk_tip(k, q[row], tip[row])
+    fk_tip(k, q, tip, row)
     dx, dy, dz = tip[row, 0] - targets[row, 0], tip[row, 1] - targets[row, 1], tip[row, 2] - targets[row, 2]
     error[row] = math.sqrt(dx * dx + dy * dy + dz * dz)
     reachable[row] = error[row] < k[REACH_TOL]  # the joints are inside their limits: clipped
@@ -468,8 +486,9 @@ def solve_serial(k, targets, pitch, has_pitch):
     if not finite:
         return q, tip, error, reachable, inside, -1
     work = np.empty(WORK_SIZE)
+    c = to_fixed_tuple(k, N_CONSTANTS)
     for row in range(targets.shape[0]):
-        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
+        _solve_row(c, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
     return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)
 
 
@@ -481,8 +500,9 @@ def solve_parallel(k, targets, pitch, has_pitch):
         return q, tip, error, reachable, inside, -1
     n = targets.shape[0]
     chunks = min(n, PARALLEL_CHUNKS)
+    c = to_fixed_tuple(k, N_CONSTANTS)
     for chunk in prange(chunks):  # one scratch per chunk of rows, not per row
         work = np.empty(WORK_SIZE)
         for row in range(chunk * n // chunks, (chunk + 1) * n // chunks):
-            _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
+            _solve_row(c, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
     return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)
