@@ -103,6 +103,9 @@ class Geometry:
         k[jit.OFFSET : jit.OFFSET + 4] = dh[:, 0]
         k[jit.LOWER : jit.LOWER + 4], k[jit.UPPER : jit.UPPER + 4] = arm.lower_rad, arm.upper_rad
         k[jit.REACH_TOL] = REACH_TOL_M
+        k[[jit.LINK_SQ_SUM, jit.INV_2_L2_L3]] = l2 * l2 + l3 * l3, 1.0 / (2.0 * l2 * l3)
+        # a hair wide, so rounding never skips the exact |wrist| test the kernel makes inside
+        k[[jit.REACH_OUTER_SQ, jit.REACH_INNER_SQ]] = (l2 + l3) ** 2 * (1 - 1e-12), (l2 - l3) ** 2 * (1 + 1e-12)
         k[jit.DH : jit.DH + 20] = np.column_stack([dh[:, 0], dh[:, 1], dh[:, 2], np.cos(dh[:, 3]), np.sin(dh[:, 3])]).ravel()
         k.flags.writeable = False
         return cls(offsets=dh[:, 0].copy(), lo=lo, hi=hi, d1=float(dh[0, 1]), a1=float(dh[0, 2]), up=up,

@@ -34,7 +34,6 @@ import math
 
 import numpy as np
 from numba import njit, prange
-from numba.np.unsafe.ndarray import to_fixed_tuple
 
 # Compiled once and cached on disk (__pycache__); a division by zero gives inf / nan (which the
 # code guards against) instead of Python's check-and-raise on every division.
@@ -60,7 +59,11 @@ LOWER = 25  # joint limits, joint-value space (25..28, 29..32)
 UPPER = 29
 DH = 33  # DH + 5 j + (0..4): theta offset, d, a, cos alpha, sin alpha of joint j
 REACH_TOL = DH + 20  # ik_result.REACH_TOL_M
-N_CONSTANTS = REACH_TOL + 1
+LINK_SQ_SUM = REACH_TOL + 1  # L2^2 + L3^2
+INV_2_L2_L3 = REACH_TOL + 2  # 1 / (2 L2 L3)
+REACH_OUTER_SQ = REACH_TOL + 3  # (L2 + L3)^2 (a bound on |wrist|^2: the exact test is on |wrist|)
+REACH_INNER_SQ = REACH_TOL + 4  # (L2 - L3)^2
+N_CONSTANTS = REACH_TOL + 5
 
 # Active pieces: 0..5 the pitch joints' (see _piece), 6 the reach shortfall, 7 off-plane; + OUTSIDE
 # when the wrist is out of the annulus (the elbow clipped straight or folded: other functions).
@@ -71,6 +74,8 @@ OUTSIDE = 8
 # in-plane reach u, off-plane term, score bound, score and pitch at work[W_... + j].
 W_YAW, W_U, W_OFF, W_BOUND, W_SCORE, W_PITCH = 4, 8, 12, 16, 20, 24
 WORK_SIZE = 28
+SCAN_BUFFER_POINTS = 32  # _scan's points: at most 8 pi + 2 on an arc, SCAN_POINTS on the range
+SCAN_SLOT = 10  # a scan point in the buffer: its pitch, then its _point tuple
 PARALLEL_CHUNKS = 64  # rows are shared among threads in this many chunks
 
 
@@ -92,13 +97,14 @@ def _wrap_fast(a):
 @njit(**JIT)
 def _point(k, u, v, e, g):
     """Everything the search needs at one pitch: the pitch joints' deviations from the
-    middle of their ranges (dev2, dev3, dev4), their slopes, the reach piece and its slope."""
+    middle of their ranges (dev2, dev3, dev4), their slopes, the reach piece and its slope.
+    Two divides (the inner loop of the search: reciprocals are the arm's constants)."""
     l2, l3, l4 = k[L2], k[L3], k[L4]
     c, s = math.cos(g), math.sin(g)
     wu = u - l4 * c
     wv = v - l4 * s
     d2 = wu * wu + wv * wv
-    cos3 = (d2 - (l2 * l2 + l3 * l3)) / (2.0 * l2 * l3)
+    cos3 = (d2 - k[LINK_SQ_SUM]) * k[INV_2_L2_L3]
     inside = -1.0 < cos3 < 1.0
     cos3 = min(max(cos3, -1.0), 1.0)
     sin3 = math.sqrt(1.0 - cos3 * cos3)
@@ -108,23 +114,25 @@ def _point(k, u, v, e, g):
     t2 = math.atan2(wv * ex - wu * ey, wu * ex + wv * ey)
     t4 = g - t2 - t3
     dd2 = 2.0 * l4 * (wu * s - wv * c)
-    dalpha = -l4 * (wu * c + wv * s) / d2 if d2 > 0.0 else 0.0
+    inv_d2 = 1.0 / d2 if d2 > 0.0 else 0.0
+    dalpha = -l4 * (wu * c + wv * s) * inv_d2
     dt3 = 0.0
     if inside and sin3 > 1e-300:
-        dt3 = -e * dd2 / (2.0 * l2 * l3 * sin3)
-    dt2 = dalpha - (l3 * l3 + l2 * l3 * cos3) / d2 * dt3 if d2 > 0.0 else 0.0
+        dt3 = -e * dd2 * k[INV_2_L2_L3] / sin3
+    dt2 = dalpha - (l3 * l3 + l2 * l3 * cos3) * inv_d2 * dt3
     dt4 = 1.0 - dt2 - dt3
     dev2 = _wrap_fast(t2 - k[MID + 1])
     dev3 = _wrap_fast(t3 - k[MID + 2])
     dev4 = _wrap_fast(t4 - k[MID + 3])
-    dist = math.sqrt(d2)
-    over, under = dist - (l2 + l3), abs(l2 - l3) - dist
     reach, dreach = -np.inf, 0.0
-    if over > 0.0 or under > 0.0:
-        ddist = dd2 / (2.0 * dist) if dist > 0.0 else 0.0
-        reach, dreach = (over, ddist) if over >= under else (under, -ddist)
-        reach *= k[SCALE]
-        dreach *= k[SCALE]
+    if d2 > k[REACH_OUTER_SQ] or d2 < k[REACH_INNER_SQ]:  # the wrist out of the annulus
+        dist = math.sqrt(d2)
+        over, under = dist - (l2 + l3), abs(l2 - l3) - dist
+        if over > 0.0 or under > 0.0:
+            ddist = dd2 / (2.0 * dist) if dist > 0.0 else 0.0
+            reach, dreach = (over, ddist) if over >= under else (under, -ddist)
+            reach *= k[SCALE]
+            dreach *= k[SCALE]
     return dev2, dev3, dev4, dt2, dt3, dt4, reach, dreach, 0.0 if inside else 1.0
 
 
@@ -271,22 +279,43 @@ def _crossing(k, u, v, e, off_term, a, pa, b, pb, p, q):
 
 
 @njit(**JIT)
-def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s):
+def _store_point(buf, j, g, p):
+    base = j * SCAN_SLOT
+    buf[base] = g
+    buf[base + 1], buf[base + 2], buf[base + 3], buf[base + 4], buf[base + 5] = p[0], p[1], p[2], p[3], p[4]
+    buf[base + 6], buf[base + 7], buf[base + 8], buf[base + 9] = p[5], p[6], p[7], p[8]
+
+
+@njit(**JIT)
+def _load_point(buf, j):
+    """(pitch, _point tuple) of scan point j."""
+    b = j * SCAN_SLOT
+    return buf[b], (buf[b + 1], buf[b + 2], buf[b + 3], buf[b + 4], buf[b + 5], buf[b + 6], buf[b + 7],
+                    buf[b + 8], buf[b + 9])
+
+
+@njit(**JIT)
+def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s, buf):
     """Scan [a, b] at n pitches and refine every local minimum the slopes reveal; returns the
     best (pitch, score) of those and of (best_g, best_s). With warp, the pitches crowd
     towards both ends as (1 - cos) does: at the annulus' edge the elbow moves as the square
-    root of the pitch, and in the warped parameter its speed is bounded."""
-    prev = _point(k, u, v, e, a)
-    s_prev, d_prev, i_prev = _score(k, prev, off_term)
-    if s_prev < best_s:
-        best_g, best_s = a, s_prev
-    g_prev = a
-    for j in range(1, n):
+    root of the pitch, and in the warped parameter its speed is bounded.
+
+    The points are computed first, into buf (n <= SCAN_BUFFER_POINTS), then judged: the
+    points do not depend on one another, so the CPU overlaps their transcendental calls
+    (computed amid the judging's branches, each point cost its full latency)."""
+    for j in range(n):
         frac = j / (n - 1)
         if warp:
             frac = 0.5 * (1.0 - math.cos(PI * frac))
         g = a + (b - a) * frac if j < n - 1 else b
-        cur = _point(k, u, v, e, g)
+        _store_point(buf, j, g, _point(k, u, v, e, g))
+    g_prev, prev = _load_point(buf, 0)
+    s_prev, d_prev, i_prev = _score(k, prev, off_term)
+    if s_prev < best_s:
+        best_g, best_s = g_prev, s_prev
+    for j in range(1, n):
+        g, cur = _load_point(buf, j)
         s_cur, d_cur, i_cur = _score(k, cur, off_term)
         if s_cur < best_s:
             best_g, best_s = g, s_cur
@@ -304,7 +333,7 @@ def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s):
 
 
 @njit(**JIT)
-def _arc_scan(k, u, v, e, off_term, lo, hi, best_g, best_s):
+def _arc_scan(k, u, v, e, off_term, lo, hi, best_g, best_s, buf):
     """_scan over every copy (mod 2 pi) of the pitch arc [lo, hi] inside [G_LO, G_HI]."""
     g_lo, g_hi = k[G_LO], k[G_HI]
     shift = math.ceil((g_lo - hi) / TWO_PI) * TWO_PI
@@ -313,14 +342,16 @@ def _arc_scan(k, u, v, e, off_term, lo, hi, best_g, best_s):
         # nought past it) tells whether the score falls towards it.
         a, b = max(lo + shift + EDGE_IN_RAD, g_lo), min(hi + shift - EDGE_IN_RAD, g_hi)
         if b > a:
+            # an arc is at most 2 pi long: n <= 8 pi + 2 < SCAN_BUFFER_POINTS, the min a guard
             n = max(ARC_MIN_POINTS, int(math.ceil(ARC_POINTS_PER_RAD * (b - a))) + 1)
-            best_g, best_s = _scan(k, u, v, e, off_term, a, b, n, True, best_g, best_s)
+            n = min(n, SCAN_BUFFER_POINTS)
+            best_g, best_s = _scan(k, u, v, e, off_term, a, b, n, True, best_g, best_s, buf)
         shift += TWO_PI
     return best_g, best_s
 
 
 @njit(**JIT)
-def search_pitch(k, u, v, e, off_term):
+def search_pitch(k, u, v, e, off_term, buf):
     """The pitch minimising one branch's score over [G_LO, G_HI]: (pitch, score).
 
     An in-limit solution has its wrist inside the 2-link annulus, and the wrist circles the
@@ -340,14 +371,14 @@ def search_pitch(k, u, v, e, off_term):
         inner = math.acos(min(max(c_in, -1.0), 1.0))
         if c_out <= 1.0 and c_in >= -1.0 and inner < outer:
             if inner == 0.0:  # one arc through psi (or the whole circle)
-                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi - outer, psi + outer, best_g, best_s)
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi - outer, psi + outer, best_g, best_s, buf)
             elif outer == PI:  # one arc through psi + pi
-                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi + inner, psi + TWO_PI - inner, best_g, best_s)
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi + inner, psi + TWO_PI - inner, best_g, best_s, buf)
             else:
-                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi + inner, psi + outer, best_g, best_s)
-                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi - outer, psi - inner, best_g, best_s)
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi + inner, psi + outer, best_g, best_s, buf)
+                best_g, best_s = _arc_scan(k, u, v, e, off_term, psi - outer, psi - inner, best_g, best_s, buf)
     if not best_s < 0.0:
-        best_g, best_s = _scan(k, u, v, e, off_term, k[G_LO], k[G_HI], SCAN_POINTS, False, best_g, best_s)
+        best_g, best_s = _scan(k, u, v, e, off_term, k[G_LO], k[G_HI], SCAN_POINTS, False, best_g, best_s, buf)
     return best_g, best_s
 
 
@@ -374,11 +405,12 @@ def _branch_score(k, u, v, e, off_term, g):
 
 
 @njit(**JIT)
-def solve_one(k, x, y, z, pitch, has_pitch, work):
+def solve_one(k, x, y, z, pitch, has_pitch, work, scan):
     """Best DH angles over the 4 (yaw, elbow) branches into work[0:4]; returns the score.
     Branch order and tie rule as the numpy solver: yaw towards the target first, elbow +1
     first; the branch with the lowest score bound is searched first, then every branch whose
-    bound does not exceed the best score found. work: scratch of WORK_SIZE floats."""
+    bound does not exceed the best score found. work: scratch of WORK_SIZE floats, scan: of
+    SCAN_BUFFER_POINTS * SCAN_SLOT (_scan's points)."""
     phi = math.atan2(y, x)
     centre = 0.5 * (k[YAW_LO] + k[YAW_HI])
     # work[W_... + j]: branch j's facts (indexed, not sliced: a view costs two atomic
@@ -400,10 +432,10 @@ def solve_one(k, x, y, z, pitch, has_pitch, work):
             work[W_SCORE + j] = _branch_score(k, work[W_U + j], v, _elbow(j), work[W_OFF + j], work[W_PITCH + j])
     else:
         first = _argmin4(work, W_BOUND)
-        work[W_PITCH + first], work[W_SCORE + first] = search_pitch(k, work[W_U + first], v, _elbow(first), work[W_OFF + first])
+        work[W_PITCH + first], work[W_SCORE + first] = search_pitch(k, work[W_U + first], v, _elbow(first), work[W_OFF + first], scan)
         for j in range(4):
             if j != first and work[W_BOUND + j] <= work[W_SCORE + first]:
-                work[W_PITCH + j], work[W_SCORE + j] = search_pitch(k, work[W_U + j], v, _elbow(j), work[W_OFF + j])
+                work[W_PITCH + j], work[W_SCORE + j] = search_pitch(k, work[W_U + j], v, _elbow(j), work[W_OFF + j], scan)
     best = _argmin4(work, W_SCORE)
     t2, t3, t4 = _planar(k, work[W_U + best], v, _elbow(best), work[W_PITCH + best])
     work[0], work[1], work[2], work[3] = work[W_YAW + best], t2, t3, t4
@@ -453,9 +485,9 @@ def fk_tip(k, q, tip, row):
 
 
 @njit(**JIT)
-def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work):
+def _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work, scan):
     p = pitch[row] if has_pitch else 0.0
-    solve_one(k, targets[row, 0], targets[row, 1], targets[row, 2], p, has_pitch, work)
+    solve_one(k, targets[row, 0], targets[row, 1], targets[row, 2], p, has_pitch, work, scan)
     for j in range(4):
         q[row, j] = min(max(work[j] - k[OFFSET + j], k[LOWER + j]), k[UPPER + j])
     fk_tip(k, q, tip, row)
@@ -485,10 +517,9 @@ def solve_serial(k, targets, pitch, has_pitch):
     (q, tip, error, reachable, inside), finite = _outputs(targets)
     if not finite:
         return q, tip, error, reachable, inside, -1
-    work = np.empty(WORK_SIZE)
-    c = to_fixed_tuple(k, N_CONSTANTS)
+    work, scan = np.empty(WORK_SIZE), np.empty(SCAN_BUFFER_POINTS * SCAN_SLOT)
     for row in range(targets.shape[0]):
-        _solve_row(c, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
+        _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work, scan)
     return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)
 
 
@@ -500,9 +531,8 @@ def solve_parallel(k, targets, pitch, has_pitch):
         return q, tip, error, reachable, inside, -1
     n = targets.shape[0]
     chunks = min(n, PARALLEL_CHUNKS)
-    c = to_fixed_tuple(k, N_CONSTANTS)
     for chunk in prange(chunks):  # one scratch per chunk of rows, not per row
-        work = np.empty(WORK_SIZE)
+        work, scan = np.empty(WORK_SIZE), np.empty(SCAN_BUFFER_POINTS * SCAN_SLOT)
         for row in range(chunk * n // chunks, (chunk + 1) * n // chunks):
-            _solve_row(c, targets, pitch, has_pitch, row, q, tip, error, reachable, work)
+            _solve_row(k, targets, pitch, has_pitch, row, q, tip, error, reachable, work, scan)
     return q, tip, error, reachable, inside, targets.shape[0] - np.count_nonzero(reachable)
