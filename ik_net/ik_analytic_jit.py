@@ -304,12 +304,15 @@ def _scan(k, u, v, e, off_term, a, b, n, warp, best_g, best_s, buf):
     The points are computed first, into buf (n <= SCAN_BUFFER_POINTS), then judged: the
     points do not depend on one another, so the CPU overlaps their transcendental calls
     (computed amid the judging's branches, each point cost its full latency)."""
+    # cos(pi j / (n - 1)) of the warp by a rotation recurrence (one cos and sin per scan,
+    # not per point; its rounding, ~n ulp, only moves the scan's points)
+    step_c, step_s = math.cos(PI / (n - 1)), math.sin(PI / (n - 1))
+    rot_c, rot_s = 1.0, 0.0
     for j in range(n):
-        frac = j / (n - 1)
-        if warp:
-            frac = 0.5 * (1.0 - math.cos(PI * frac))
+        frac = 0.5 * (1.0 - rot_c) if warp else j / (n - 1)
         g = a + (b - a) * frac if j < n - 1 else b
         _store_point(buf, j, g, _point(k, u, v, e, g))
+        rot_c, rot_s = rot_c * step_c - rot_s * step_s, rot_s * step_c + rot_c * step_s
     g_prev, prev = _load_point(buf, 0)
     s_prev, d_prev, i_prev = _score(k, prev, off_term)
     if s_prev < best_s:
