@@ -23,6 +23,7 @@ ENGINES: dict[str, str] = {
     "firmware": "ik_net.engine_fixed:solve_firmware",  # through the simulated firmware
 }
 DEFAULT_ENGINE = "analytic"
+MODEL_ENGINES = frozenset({"ann", "fixed", "firmware"})  # the ones that run a trained model (model_path=)
 
 Solver = Callable[..., IKResult]
 

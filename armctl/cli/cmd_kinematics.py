@@ -186,8 +186,10 @@ def cmd_fk(args: argparse.Namespace) -> int:
 
 def cmd_ik(args: argparse.Namespace) -> int:
     arm = load_arm_or_fail(args.arm)
+    from ik_net.engines import MODEL_ENGINES
+
     model = image_model_path(arm, args.model, args.image)  # --image: the model it was built from
-    options = {"model_path": model} if model else {}
+    options = {"model_path": model} if model and args.engine in MODEL_ENGINES else {}
     if args.batch:
         if args.xyz or args.pitch is not None:
             raise CliError("give either X Y Z (and --pitch) or --batch IN.csv, not both")

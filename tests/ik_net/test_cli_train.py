@@ -71,7 +71,7 @@ def test_help_defaults_match_train_config():
     [
         (["train", "--hidden", "10,x", "--out", "m"], "--hidden"),
         (["eval", "--model", "/nonexistent/m.json"], "not found"),
-        (["eval", "--arm", "paper4dof-strict"], "trained for arm"),
+        (["eval", "--arm", "paper4dof-strict", "--model", str(resolve_model_path(None))], "trained for arm"),
         (["train", "--limit-share", "2", "--out", "m", "--quiet"], "limit_share 2.0: expected a share in [0, 1]"),
         (["train", "--init", "/nonexistent/m", "--out", "m", "--quiet"], "not found"),
         (["train", "--gram-dtype", "float32", "--damping", "identity", "--out", "m", "--quiet"], "needs damping 'scaled'"),
