@@ -61,7 +61,8 @@ class RerunSink:
             rr.spawn(connect=False, recording=self.rec)
             sinks.append(rr.GrpcSink())
         if web_port is not None:  # a gRPC server that buffers everything, for browsers that come late
-            server = rr.GrpcServerSink("127.0.0.1", port=_free_port())
+            server_sink = getattr(rr, "RelayServerSink", None) or rr.GrpcServerSink  # renamed in rerun 0.29+
+            server = server_sink("127.0.0.1", port=_free_port())
             sinks.append(server)
             self.grpc_url = server.uri
         if sinks:  # one call: set_sinks (and serve_grpc) replace whatever was there
