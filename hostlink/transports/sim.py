@@ -70,7 +70,6 @@ class _SimClock:
         self.sim = sim
         self._collect = collect
         self.hooks: list[Callable[[float], None]] = []
-        self._quiet_ms: Callable[[int], int] | None = getattr(sim, "quiet_ms", None)
 
     def now(self) -> float:
         return self.sim.now_us / 1e6
@@ -89,15 +88,13 @@ class _SimClock:
             hook(now)
 
     def _quiet_span_ms(self, end_us: int) -> int:
-        if self._quiet_ms is None:
-            return 0
         now_us = self.sim.now_us
         limit_us = end_us
         for hook in self.hooks:
             if not isinstance(hook, _Periodic):
                 return 0  # an opaque hook (fault injection) sees every step
             limit_us = min(limit_us, hook.first_step_us(now_us))
-        return self._quiet_ms((limit_us - now_us) // 1000)
+        return self.sim.quiet_ms((limit_us - now_us) // 1000)
 
     def run_for(self, seconds: float) -> None:
         end_us = self.sim.now_us + int(round(seconds * 1e6))

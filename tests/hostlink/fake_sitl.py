@@ -48,7 +48,11 @@ class FakeSitl:
         out, self._can_out = self._can_out, []
         return out
 
-    def run_ms(self, ms: int) -> None:
+    def quiet_ms(self, limit_ms: int) -> int:
+        """Never quiet: replies are queued for later milliseconds, so every step is taken."""
+        return 0
+
+    def run_ms(self, ms: int, *, plant_every_ms: bool = False) -> None:
         for _ in range(ms):
             self.now_us += 1000
             due = [q for q in self._queue if q[0] <= self.now_us]
